@@ -1,0 +1,469 @@
+"""Sweep files (YAML) -> validated :class:`SweepConfig` objects.
+
+A sweep file names a grid over (L, eta, threshold rule, seed), the model
+variant and run length, and where the store, the tracking and the cluster
+live. :func:`load_sweep` validates everything before any work and reports
+every problem at once, each with the dotted path of its field
+(``grid.eta.1: ...``). An example, with every field and its default::
+
+    name: quickstart                 # experiment / store naming, [A-Za-z0-9_.-]
+    description: ""
+    grid:
+      L: [8, 12]                     # box sides
+      eta: [0.1, 0.2]                # noise amplitudes
+      thresholds:                    # threshold rules, each one of:
+        - factor: 2.5                #   phi_th = c * pi * eta
+        - absolute: 0.6              #   phi_th in radians
+      seeds: 3                       # a count (0, 1, 2) or an explicit list
+      target_avalanches: null        # per cell: add seeds until every rule holds it
+      max_seeds: 1000                # per (L, eta) when target_avalanches is set
+    model:
+      variant: perturbed_leader
+      rho: 1.0
+      R: 1.0
+      v0: 0.03
+      leader_weight: 1.0
+      perturb_every: 250
+      perturb_amplitude: null        # null = Delta ~ U[-pi, pi]
+      perturbations: 40              # per run: recorded steps = perturbations * perturb_every
+      warmup: 2000
+      sample_every: 100
+      trace_frames: 1000
+    store: data/quickstart.zarr      # relative to this file, or any fsspec URL
+    tracking:
+      uri: null                      # null: sqlite file next to the store (see below)
+      enabled: true
+    cluster:
+      kind: local                    # local | address | slurm | pbs
+      workers: 2                     # local workers, or jobqueue jobs
+      address: null                  # kind=address: tcp://HOST:PORT
+      jobqueue: {}                   # kind=slurm/pbs: queue, account, cores, memory, ...
+    retries: 2                       # re-tries of a failed run task
+    chunk_steps: 10000               # simulate() streaming chunk (does not change results)
+
+Default tracking: for a local store ``<dir>/<name>.zarr`` the tracking URI is
+``sqlite:///<dir>/mlflow.db`` with artifacts in ``<dir>/mlartifacts``; for a
+store given as a URL, the same two files sit next to the sweep file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from cascadesweep.errors import InputError
+from cascadesweep.model import SimulationParams, Variant
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+_ADDRESS_RE = re.compile(r"^(tcp|tls)://[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
+class SweepConfigError(InputError):
+    """A sweep file is invalid; the message lists every problem with its field path."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ThresholdRule(_Strict):
+    """One threshold rule: ``factor`` c (phi_th = c pi eta) or ``absolute`` (radians)."""
+
+    factor: float | None = Field(default=None, gt=0.0, description="c in c*pi*eta")
+    absolute: float | None = Field(default=None, ge=0.0, lt=math.pi, description="radians")
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ThresholdRule:
+        if (self.factor is None) == (self.absolute is None):
+            raise ValueError("give exactly one of 'factor' (c*pi*eta) or 'absolute' (radians)")
+        return self
+
+    @property
+    def label(self) -> str:
+        """Short stable name used in status tables, MLflow tags and metric names."""
+        if self.factor is not None:
+            return f"c{self.factor:g}"
+        return f"abs{self.absolute:g}"
+
+    def value(self, eta: float) -> float:
+        """The threshold in radians at noise ``eta``."""
+        if self.factor is not None:
+            return self.factor * math.pi * eta
+        assert self.absolute is not None
+        return self.absolute
+
+
+class Grid(_Strict):
+    """The sweep grid; every list must be non-empty and free of duplicates."""
+
+    L: list[int] = Field(min_length=1)
+    eta: list[float] = Field(min_length=1)
+    thresholds: list[ThresholdRule] = Field(min_length=1)
+    seeds: int | list[int] = Field(default=1, description="a count or an explicit list")
+    target_avalanches: int | None = Field(default=None, ge=1)
+    max_seeds: int = Field(default=1000, ge=1)
+
+    @field_validator("L", "eta")
+    @classmethod
+    def _unique(cls, values: list[Any]) -> list[Any]:
+        if len(set(values)) != len(values):
+            raise ValueError(f"duplicate values in {values}")
+        return values
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, value: int | list[int]) -> int | list[int]:
+        if isinstance(value, int):
+            if value < 1:
+                raise ValueError(f"a seed count must be at least 1 (got {value})")
+            return value
+        if not value:
+            raise ValueError("the seed list is empty")
+        if any(s < 0 for s in value):
+            raise ValueError(f"seeds must be non-negative (got {value})")
+        if len(set(value)) != len(value):
+            raise ValueError(f"duplicate seeds in {value}")
+        return value
+
+    @model_validator(mode="after")
+    def _rules_unique(self) -> Grid:
+        labels = [r.label for r in self.thresholds]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"thresholds: duplicate rules {labels}")
+        return self
+
+    @property
+    def seed_list(self) -> list[int]:
+        """The initial seeds of every (L, eta): the list, or range(count)."""
+        return list(range(self.seeds)) if isinstance(self.seeds, int) else list(self.seeds)
+
+
+class ModelSettings(_Strict):
+    """Model variant and run length, shared by every run of the sweep."""
+
+    variant: Variant = Variant.PERTURBED_LEADER
+    rho: float = Field(default=1.0, gt=0.0, le=64.0)
+    R: float = Field(default=1.0, gt=0.0)
+    v0: float = Field(default=0.03, gt=0.0)
+    leader_weight: float = Field(default=1.0, gt=0.0)
+    perturb_every: int = Field(default=250, ge=1)
+    perturb_amplitude: float | None = Field(default=None, ge=0.0, le=math.pi)
+    perturbations: int = Field(default=40, ge=1, description="leader perturbations per run")
+    warmup: int = Field(default=2000, ge=0)
+    sample_every: int = Field(default=100, ge=1)
+    trace_frames: int = Field(default=1000, ge=0)
+
+    @property
+    def steps(self) -> int:
+        """Recorded steps per run."""
+        return self.perturbations * self.perturb_every
+
+
+class TrackingSettings(_Strict):
+    """Where MLflow lives; ``uri: null`` selects the local SQLite default."""
+
+    uri: str | None = None
+    enabled: bool = True
+
+
+class ClusterKind(StrEnum):
+    LOCAL = "local"
+    ADDRESS = "address"
+    SLURM = "slurm"
+    PBS = "pbs"
+
+
+class JobqueueSettings(_Strict):
+    """Batch-system job settings for dask-jobqueue (one single-threaded worker per job)."""
+
+    queue: str | None = None
+    account: str | None = None
+    cores: int = Field(default=1, ge=1, description="cores per job = worker processes per job")
+    memory: str = "4GB"
+    walltime: str = "01:00:00"
+    job_extra_directives: list[str] = Field(default_factory=list)
+    job_script_prologue: list[str] = Field(default_factory=list)
+    local_directory: str | None = None
+    python: str | None = None
+    interface: str | None = None
+
+
+class ClusterSettings(_Strict):
+    """Which Dask cluster runs the sweep."""
+
+    kind: ClusterKind = ClusterKind.LOCAL
+    workers: int = Field(default=2, ge=1, le=4096)
+    address: str | None = None
+    jobqueue: JobqueueSettings = Field(default_factory=JobqueueSettings)
+
+    @field_validator("address")
+    @classmethod
+    def _address(cls, value: str | None) -> str | None:
+        if value is not None and not _ADDRESS_RE.match(value):
+            raise ValueError(f"scheduler address must look like tcp://HOST:PORT (got {value!r})")
+        return value
+
+    @model_validator(mode="after")
+    def _address_needed(self) -> ClusterSettings:
+        if self.kind is ClusterKind.ADDRESS and self.address is None:
+            raise ValueError("kind 'address' needs 'address: tcp://HOST:PORT'")
+        return self
+
+
+class SweepConfig(_Strict):
+    """A validated sweep.
+
+    ``store`` and ``tracking_uri`` are resolved: local paths are absolute, the
+    tracking default is filled in. Build with :func:`load_sweep`.
+    """
+
+    name: str
+    description: str = ""
+    grid: Grid
+    model: ModelSettings = Field(default_factory=ModelSettings)
+    store: str
+    tracking: TrackingSettings = Field(default_factory=TrackingSettings)
+    cluster: ClusterSettings = Field(default_factory=ClusterSettings)
+    retries: int = Field(default=2, ge=0, le=100)
+    chunk_steps: int = Field(default=10_000, ge=1)
+
+    _source_path: Path | None = PrivateAttr(default=None)
+    _source_text: str = PrivateAttr(default="")
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        if not _NAME_RE.match(value):
+            raise ValueError(
+                f"name must be 1-100 characters of letters, digits, '_', '.', '-' (got {value!r})"
+            )
+        return value
+
+    @property
+    def tracking_uri(self) -> str:
+        """The MLflow tracking URI (explicit, or the SQLite default next to the store)."""
+        if self.tracking.uri is not None:
+            return self.tracking.uri
+        return f"sqlite:///{self.tracking_dir / 'mlflow.db'}"
+
+    @property
+    def tracking_dir(self) -> Path:
+        """Directory of the default SQLite tracking file and its artifacts."""
+        if not is_url(self.store):
+            return Path(self.store).parent
+        if self._source_path is not None:
+            return self._source_path.parent
+        return Path.cwd()
+
+    @property
+    def source_path(self) -> Path | None:
+        """The sweep file this config came from (``None`` when built in memory)."""
+        return self._source_path
+
+    @property
+    def source_text(self) -> str:
+        """The sweep file's text, as logged to MLflow."""
+        return self._source_text
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the resolved config (changes whenever the sweep's meaning does)."""
+        return hashlib.sha256(self.model_dump_json().encode()).hexdigest()
+
+    def with_overrides(
+        self,
+        *,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        tracking_uri: str | None = None,
+        track: bool | None = None,
+    ) -> SweepConfig:
+        """A copy with command-line overrides applied (validated like the file)."""
+        data = self.model_dump(mode="json")
+        if scheduler is not None:
+            data["cluster"]["kind"] = ClusterKind.ADDRESS.value
+            data["cluster"]["address"] = scheduler
+        if workers is not None:
+            data["cluster"]["workers"] = workers
+        if tracking_uri is not None:
+            data["tracking"]["uri"] = tracking_uri
+        if track is not None:
+            data["tracking"]["enabled"] = track
+        new = _validate(data, self._source_path)
+        new._source_text = self._source_text
+        return new
+
+    def simulation_params(self, L: int, eta: float, seed: int) -> SimulationParams:
+        """The :class:`SimulationParams` of one run of this sweep."""
+        m = self.model
+        factors = sorted({r.factor for r in self.grid.thresholds if r.factor is not None})
+        absolute = sorted({r.absolute for r in self.grid.thresholds if r.absolute is not None})
+        return SimulationParams(
+            L=L,
+            eta=eta,
+            rho=m.rho,
+            R=m.R,
+            v0=m.v0,
+            variant=m.variant,
+            leader_weight=m.leader_weight,
+            perturb_every=m.perturb_every,
+            perturb_amplitude=m.perturb_amplitude,
+            steps=m.steps,
+            warmup=m.warmup,
+            thresholds=tuple(absolute),
+            threshold_factors=tuple(factors),
+            seed=seed,
+            sample_every=m.sample_every,
+            trace_frames=m.trace_frames,
+        )
+
+    def warnings(self) -> list[str]:
+        """Non-fatal remarks (thresholds under the noise floor), one per (L, eta, threshold)."""
+        out: list[str] = []
+        for L in self.grid.L:
+            for eta in self.grid.eta:
+                params = self.simulation_params(L, eta, 0)
+                out.extend(f"grid L={L} eta={eta}: {w}" for w in params.noise_floor_warnings())
+        return out
+
+
+def is_url(location: str) -> bool:
+    """True for fsspec URLs (``s3://...``, ``memory://...``), False for local paths."""
+    return "://" in location and not location.startswith("file://")
+
+
+def _format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        loc = f"{prefix}{loc}" if loc else (prefix.rstrip(".") or "sweep")
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        got = ""
+        if "input" in err and not isinstance(err["input"], dict | list):
+            got = f" (got {err['input']!r})"
+        lines.append(f"{loc}: {msg}{got}")
+    return lines
+
+
+def _resolve_location(value: Any, base: Path | None) -> Any:
+    if not isinstance(value, str) or not value:
+        return value
+    if value.startswith("file://"):
+        value = value[len("file://") :]
+    if is_url(value):
+        return value
+    path = Path(value).expanduser()
+    if not path.is_absolute():
+        path = (base or Path.cwd()) / path
+    return str(path.resolve())
+
+
+def _validate(data: Any, source: Path | None) -> SweepConfig:
+    if not isinstance(data, dict):
+        raise SweepConfigError(
+            f"invalid sweep file: expected a mapping at the top level, got {type(data).__name__}"
+        )
+    data = dict(data)
+    base = source.parent if source is not None else None
+    data["store"] = _resolve_location(data.get("store"), base)
+    tracking = data.get("tracking")
+    if isinstance(tracking, dict) and isinstance(tracking.get("uri"), str):
+        uri = tracking["uri"]
+        if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
+            # sqlite:///relative.db is relative to the sweep file, like the store
+            rel = uri[len("sqlite:///") :]
+            tracking = {**tracking, "uri": f"sqlite:///{_resolve_location(rel, base)}"}
+            data["tracking"] = tracking
+    problems: list[str] = []
+    cfg: SweepConfig | None = None
+    try:
+        cfg = SweepConfig.model_validate(data)
+    except ValidationError as exc:
+        problems.extend(_format_errors(exc))
+    if cfg is not None:
+        problems.extend(_check_grid_points(cfg))
+    if problems:
+        where = f" {source}" if source is not None else ""
+        raise SweepConfigError(
+            f"invalid sweep file{where} ({len(problems)} problem{'s' * (len(problems) > 1)}):\n  "
+            + "\n  ".join(problems)
+        )
+    assert cfg is not None
+    cfg._source_path = source
+    return cfg
+
+
+def _check_grid_points(cfg: SweepConfig) -> list[str]:
+    """Validate every (L, eta) as SimulationParams; report each distinct problem once."""
+    problems: list[str] = []
+    seen: set[str] = set()
+    for i, L in enumerate(cfg.grid.L):
+        for j, eta in enumerate(cfg.grid.eta):
+            try:
+                cfg.simulation_params(L, eta, 0)
+            except ValidationError as exc:
+                for line in _format_errors(exc):
+                    field, _, msg = line.partition(": ")
+                    if field == "sweep":
+                        field = "parameters"
+                    text = f"grid (L={L} at grid.L.{i}, eta={eta} at grid.eta.{j}): {field}: {msg}"
+                    if text not in seen:
+                        seen.add(text)
+                        problems.append(text)
+    return problems
+
+
+def parse_sweep(text: str, source: Path | None = None) -> SweepConfig:
+    """Validate a sweep from YAML text (paths relative to ``source``'s directory)."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SweepConfigError(f"sweep file {source or ''} is not valid YAML: {exc}") from None
+    cfg = _validate(data, source)
+    cfg._source_text = text
+    return cfg
+
+
+def load_sweep(path: str | Path) -> SweepConfig:
+    """Read and validate a sweep file.
+
+    Parameters
+    ----------
+    path
+        The YAML sweep file.
+
+    Returns
+    -------
+    SweepConfig
+        With ``store`` resolved to an absolute path (or URL) and
+        ``tracking_uri`` filled in.
+
+    Raises
+    ------
+    SweepConfigError
+        (an :class:`~cascadesweep.errors.InputError`) listing every problem,
+        each with its field path, before anything is submitted or written.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise SweepConfigError(f"cannot read sweep file {p}: {exc.strerror}") from None
+    return parse_sweep(text, p.resolve())

@@ -1,0 +1,255 @@
+"""Grid -> :class:`RunSpec` list with content-addressed run keys.
+
+One run is one simulation at (L, eta, seed); it records avalanches for every
+threshold rule of the sweep at once (all thresholds come from one
+simulation). A *cell* of the sweep is (L, eta, threshold rule): status
+tables and MLflow child runs are per cell, and a cell's runs are the runs of
+its (L, eta) *group*.
+
+The run key is the first 24 hex digits of the SHA-256 of the canonical JSON
+of :meth:`SimulationParams.canonical` (every parameter that changes the
+result, thresholds, seed and catalogue schema version); it never depends on
+the sweep's name or file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from cascadesweep.model import SimulationParams
+from cascadesweep.sweep.config import SweepConfig, ThresholdRule
+
+KEY_LENGTH = 24
+
+
+def run_key(params: SimulationParams) -> str:
+    """Content-addressed key of a run: hash of the canonical parameter JSON."""
+    text = json.dumps(params.canonical(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:KEY_LENGTH]
+
+
+def group_id(L: int, eta: float) -> str:
+    """Identifier of an (L, eta) group, e.g. ``L=8,eta=0.1``."""
+    return f"L={L},eta={eta:g}"
+
+
+def cell_id(L: int, eta: float, rule: str) -> str:
+    """Identifier of a cell (L, eta, threshold rule), e.g. ``L=8,eta=0.1,rule=c2.5``."""
+    return f"{group_id(L, eta)},rule={rule}"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run to compute.
+
+    Attributes
+    ----------
+    key
+        Content-addressed run key (names the Zarr group ``runs/<key>``).
+    params
+        Its :class:`SimulationParams`.
+    cell
+        ``{"L", "eta", "variant", "seed", "group", "rules"}``; ``rules`` maps each
+        threshold rule's label (``c2.5``, ``abs0.6``) to its value in radians.
+    """
+
+    key: str
+    params: SimulationParams
+    cell: dict[str, Any] = field(hash=False, compare=False)
+
+    @property
+    def seed(self) -> int:
+        return self.params.seed
+
+    @property
+    def group(self) -> str:
+        return str(self.cell["group"])
+
+
+def make_spec(cfg: SweepConfig, L: int, eta: float, seed: int) -> RunSpec:
+    """The RunSpec of one (L, eta, seed) of a sweep."""
+    params = cfg.simulation_params(L, eta, seed)
+    cell = {
+        "L": L,
+        "eta": eta,
+        "variant": params.variant.value,
+        "seed": seed,
+        "group": group_id(L, eta),
+        "rules": {r.label: r.value(eta) for r in cfg.grid.thresholds},
+    }
+    return RunSpec(key=run_key(params), params=params, cell=cell)
+
+
+def rule_counts(
+    summary: Mapping[str, Any], rules: Sequence[ThresholdRule], eta: float
+) -> dict[str, tuple[int, int]]:
+    """(avalanches, dropped) per rule label from a stored run's summary."""
+    thresholds = [float(t) for t in summary["thresholds"]]
+    out = {}
+    for rule in rules:
+        value = rule.value(eta)
+        idx = [i for i, t in enumerate(thresholds) if math.isclose(t, value, abs_tol=1e-12)]
+        if not idx:
+            out[rule.label] = (0, 0)
+        else:
+            i = idx[0]
+            out[rule.label] = (int(summary["n_avalanches"][i]), int(summary["dropped"][i]))
+    return out
+
+
+def _seed_sequence(initial: Sequence[int]) -> Iterable[int]:
+    yield from initial
+    nxt = max(initial) + 1
+    while True:
+        yield nxt
+        nxt += 1
+
+
+def plan_group_seeds(
+    cfg: SweepConfig, L: int, eta: float, completed: Mapping[int, Mapping[str, Any]]
+) -> list[int]:
+    """Seeds to run at (L, eta).
+
+    Without ``target_avalanches`` these are the grid's seeds. With it, enough
+    further seeds (continuing after the largest listed seed) are planned for
+    every threshold rule of the group to reach the target, estimated from the
+    avalanches per run of the ``completed`` runs (seed -> summary); with no
+    run done yet the grid's seeds are the first batch. At most
+    ``max_seeds`` (or the listed seeds, if more).
+    """
+    initial = cfg.grid.seed_list
+    target = cfg.grid.target_avalanches
+    if target is None:
+        return list(initial)
+    done = dict(completed)
+    n_done = len(done)
+    planned = len(initial)
+    if n_done:
+        totals = {r.label: 0 for r in cfg.grid.thresholds}
+        for summary in done.values():
+            for label, (n, _) in rule_counts(summary, cfg.grid.thresholds, eta).items():
+                totals[label] += n
+        have = min(totals.values())
+        if have < target:
+            per_run = have / n_done
+            need = math.ceil((target - have) / per_run) if per_run > 0 else n_done
+            planned = max(planned, n_done + need)
+        else:
+            planned = max(planned, n_done)
+    cap = max(cfg.grid.max_seeds, len(initial))
+    planned = min(planned, cap)
+    seeds = sorted(done)
+    for s in _seed_sequence(initial):
+        if len(seeds) >= planned:
+            break
+        if s not in done:
+            seeds.append(s)
+    return seeds
+
+
+def plan_runs(
+    cfg: SweepConfig, summaries: Mapping[str, Mapping[str, Any]] | None = None
+) -> list[RunSpec]:
+    """Expand a sweep into RunSpecs, grouped by (L, eta), seeds ascending.
+
+    Parameters
+    ----------
+    cfg
+        The validated sweep.
+    summaries
+        Stored runs (key -> summary, :meth:`RunStore.summaries`); only used to
+        size cells that have a ``target_avalanches``.
+    """
+    specs: list[RunSpec] = []
+    for L in cfg.grid.L:
+        for eta in cfg.grid.eta:
+            specs.extend(plan_group(cfg, L, eta, summaries))
+    return specs
+
+
+def plan_group(
+    cfg: SweepConfig, L: int, eta: float, summaries: Mapping[str, Mapping[str, Any]] | None = None
+) -> list[RunSpec]:
+    """The RunSpecs of one (L, eta) group (see :func:`plan_group_seeds`)."""
+    summaries = summaries or {}
+    completed: dict[int, Mapping[str, Any]] = {}
+    if cfg.grid.target_avalanches is not None:
+        # A stored run counts only if its key is this sweep's key for that seed.
+        for seed in _stored_seeds(cfg, L, eta, summaries):
+            completed[seed] = summaries[make_spec(cfg, L, eta, seed).key]
+    return [make_spec(cfg, L, eta, seed) for seed in plan_group_seeds(cfg, L, eta, completed)]
+
+
+def _stored_seeds(
+    cfg: SweepConfig, L: int, eta: float, summaries: Mapping[str, Mapping[str, Any]]
+) -> list[int]:
+    candidates = sorted(
+        {
+            int(s["seed"])
+            for s in summaries.values()
+            if int(s.get("L", -1)) == L and math.isclose(float(s.get("eta", -1.0)), eta)
+        }
+    )
+    return [seed for seed in candidates if make_spec(cfg, L, eta, seed).key in summaries]
+
+
+@dataclass
+class CellStatus:
+    """Progress of one cell (L, eta, threshold rule)."""
+
+    L: int
+    eta: float
+    rule: str
+    threshold: float
+    runs_planned: int
+    runs_done: int = 0
+    avalanches: int = 0
+    dropped: int = 0
+    kernel_seconds: float = 0.0
+    particle_updates: float = 0.0
+    keys_done: list[str] = field(default_factory=list)
+
+    @property
+    def cell_id(self) -> str:
+        return cell_id(self.L, self.eta, self.rule)
+
+    @property
+    def complete(self) -> bool:
+        return self.runs_done >= self.runs_planned
+
+    @property
+    def updates_per_second(self) -> float:
+        """Kernel throughput: particle updates per kernel second."""
+        return self.particle_updates / self.kernel_seconds if self.kernel_seconds > 0 else 0.0
+
+
+def summarize_cells(
+    cfg: SweepConfig, specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]
+) -> list[CellStatus]:
+    """Per cell: runs done/planned, avalanches and dropped counts, kernel time."""
+    cells: dict[tuple[int, float, str], CellStatus] = {}
+    for spec in specs:
+        L, eta = spec.cell["L"], spec.cell["eta"]
+        for rule in cfg.grid.thresholds:
+            k = (L, eta, rule.label)
+            if k not in cells:
+                cells[k] = CellStatus(L, eta, rule.label, rule.value(eta), runs_planned=0)
+            cells[k].runs_planned += 1
+        summary = summaries.get(spec.key)
+        if summary is None:
+            continue
+        counts = rule_counts(summary, cfg.grid.thresholds, eta)
+        for rule in cfg.grid.thresholds:
+            c = cells[(L, eta, rule.label)]
+            c.runs_done += 1
+            c.avalanches += counts[rule.label][0]
+            c.dropped += counts[rule.label][1]
+            c.kernel_seconds += float(summary.get("kernel_seconds", 0.0))
+            c.particle_updates += float(summary.get("particle_updates", 0.0))
+            c.keys_done.append(spec.key)
+    return list(cells.values())

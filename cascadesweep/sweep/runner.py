@@ -1,0 +1,294 @@
+"""Submit a sweep: only missing runs, with progress, retries, resume and tracking.
+
+The client plans the sweep, skips every run already complete in the store,
+and submits one Dask task per missing :class:`~cascadesweep.sweep.plan.RunSpec`
+(task key ``cascadesweep-run-<run key>``, ``retries`` from the sweep file).
+A task (:func:`execute_run`, on a worker) simulates and writes its run
+atomically to the store, and returns the run's small summary; workers never
+talk to MLflow. The client updates the progress bar (runs, avalanches, ETA),
+logs each (L, eta) group's cells to MLflow when the group completes, plans
+more seeds for cells with a target number of avalanches, and finally brings
+the tracking up to date with the store.
+
+Ctrl-C cancels the pending tasks and leaves the store consistent: complete
+runs are complete, half-written ones are invisible temporaries. Submitting
+the same file again resumes; nothing complete is recomputed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from cascadesweep.errors import CascadesweepError
+from cascadesweep.model import SimulationParams
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.plan import RunSpec, plan_group, plan_runs, summarize_cells
+from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.tracking import SweepTracker
+
+TASK_PREFIX = "cascadesweep-run-"
+
+
+class _WithReport(CascadesweepError):
+    def __init__(self, message: str, report: SweepReport):
+        super().__init__(message)
+        self.report = report
+
+
+class SweepFailed(_WithReport):
+    """Some runs failed after their retries (the others are stored); ``.report``."""
+
+
+class SweepInterrupted(_WithReport):
+    """The client was interrupted; the store is consistent, re-submit to resume; ``.report``."""
+
+
+@dataclass
+class SweepReport:
+    """What one submission did."""
+
+    name: str
+    planned: int = 0
+    already_done: int = 0
+    computed: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    avalanches: int = 0
+    kernel_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    interrupted: bool = False
+    tracking_error: str | None = None
+
+    @property
+    def done(self) -> int:
+        return self.already_done + len(self.computed) + len(self.reused)
+
+
+def execute_run(
+    params: SimulationParams, key: str, store_url: str, chunk_steps: int
+) -> dict[str, Any]:
+    """Worker task: simulate one run and store it; return its summary.
+
+    A run found complete in the store is not recomputed (a duplicate or
+    resubmitted task); ``computed`` in the result says which happened.
+    """
+    store = RunStore(store_url)
+    marker = store.read_marker(key)
+    if marker is not None:
+        return {**marker["summary"], "computed": False}
+    from cascadesweep.model import simulate
+
+    ds = simulate(params, run_key=key, chunk_steps=chunk_steps, progress=None)
+    marker = store.write_run(key, ds)
+    return {**marker["summary"], "computed": True}
+
+
+def _avalanches(summary: Mapping[str, Any]) -> int:
+    return int(sum(summary.get("n_avalanches", [])))
+
+
+def _progress(total: int, initial: int, name: str, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc=name,
+        unit="run",
+        disable=not enabled,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
+
+
+def run_sweep(
+    cfg: SweepConfig,
+    client: Any,
+    *,
+    tracker: SweepTracker | None = None,
+    progress: bool = True,
+    echo: Callable[[str], None] | None = None,
+) -> SweepReport:
+    """Compute every missing run of a sweep on ``client``'s cluster.
+
+    Parameters
+    ----------
+    cfg
+        The validated sweep.
+    client
+        A :class:`distributed.Client` (see :func:`cascadesweep.sweep.cluster.open_client`).
+    tracker
+        The MLflow writer (default: one for ``cfg``; disabled when
+        ``cfg.tracking.enabled`` is false).
+    progress
+        Show a progress bar on stderr.
+    echo
+        Where one-line notes go (stderr by default).
+
+    Returns
+    -------
+    SweepReport
+
+    Raises
+    ------
+    SweepInterrupted
+        On Ctrl-C, after cancelling pending tasks (the report is attached as
+        ``exc.report``).
+    SweepFailed
+        When runs still fail after their retries (the others are stored).
+    """
+    from distributed import as_completed
+
+    say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    store = RunStore(cfg.store)
+    store.ensure()
+    tracker = tracker if tracker is not None else SweepTracker(cfg, echo=say)
+    summaries = store.summaries()
+    specs = plan_runs(cfg, summaries)
+    report = SweepReport(name=cfg.name)
+    report.already_done = sum(1 for s in specs if s.key in summaries)
+    if tracker.start():
+        tracker.sync(specs, summaries)
+    report.tracking_error = tracker.error
+
+    by_key: dict[str, RunSpec] = {s.key: s for s in specs}
+    group_pending: dict[str, int] = {}
+    futures: dict[Any, RunSpec] = {}
+
+    def submit(new: list[RunSpec]) -> list[Any]:
+        out = []
+        for spec in new:
+            fut = client.submit(
+                execute_run,
+                spec.params,
+                spec.key,
+                cfg.store,
+                cfg.chunk_steps,
+                key=TASK_PREFIX + spec.key,
+                retries=cfg.retries,
+                pure=False,
+            )
+            futures[fut] = spec
+            by_key[spec.key] = spec
+            group_pending[spec.group] = group_pending.get(spec.group, 0) + 1
+            out.append(fut)
+        return out
+
+    missing = [s for s in specs if s.key not in summaries]
+    say(
+        f"sweep {cfg.name}: {len(specs)} runs planned, {report.already_done} already in "
+        f"{cfg.store}, submitting {len(missing)}"
+    )
+    bar = _progress(len(specs), report.already_done, cfg.name, progress)
+    report.avalanches = sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries)
+    bar.set_postfix(avalanches=report.avalanches)
+    ac = as_completed(submit(missing))
+    try:
+        for fut in ac:
+            spec = futures.pop(fut)
+            group_pending[spec.group] -= 1
+            try:
+                result = fut.result()
+            except Exception as exc:  # retries exhausted (or the worker kept dying)
+                report.failed[spec.key] = f"{type(exc).__name__}: {exc}"
+                say(f"run {spec.key} ({spec.group}, seed {spec.seed}) failed: {exc}")
+            else:
+                (report.computed if result.pop("computed", True) else report.reused).append(
+                    spec.key
+                )
+                summaries[spec.key] = result
+                report.avalanches += _avalanches(result)
+                report.kernel_seconds += float(result.get("kernel_seconds", 0.0))
+                bar.update(1)
+                bar.set_postfix(avalanches=report.avalanches)
+            if group_pending[spec.group] == 0:
+                L, eta = spec.cell["L"], spec.cell["eta"]
+                group = plan_group(cfg, L, eta, summaries)
+                inflight = {f_spec.key for f_spec in futures.values()}
+                extra = [
+                    s
+                    for s in group
+                    if s.key not in summaries
+                    and s.key not in report.failed
+                    and s.key not in inflight
+                ]
+                if extra:
+                    bar.total += len(extra)
+                    bar.refresh()
+                    for f in submit(extra):
+                        ac.add(f)
+                else:
+                    tracker.log_cells(summarize_cells(cfg, group, summaries))
+    except KeyboardInterrupt:
+        report.interrupted = True
+        client.cancel(list(futures), force=True)
+        bar.close()
+        report.wall_seconds = time.perf_counter() - t0
+        tracker.finish("KILLED")
+        raise SweepInterrupted(
+            f"interrupted: {report.done} of {len(by_key)} runs are stored in {cfg.store}; "
+            "submit the same file again to resume",
+            report,
+        ) from None
+    bar.close()
+    report.wall_seconds = time.perf_counter() - t0
+    final = plan_runs(cfg, summaries)
+    report.planned = len(final)
+    tracker.sync(final, summaries)
+    tracker.log_sweep_metrics(
+        {
+            "runs_done": sum(1 for s in final if s.key in summaries),
+            "runs_planned": len(final),
+            "runs_computed": len(report.computed),
+            "avalanches": sum(_avalanches(summaries[s.key]) for s in final if s.key in summaries),
+            "wall_seconds": report.wall_seconds,
+            "kernel_seconds_computed": report.kernel_seconds,
+        },
+        step=len(report.computed),
+    )
+    tracker.finish("FAILED" if report.failed else "FINISHED")
+    report.tracking_error = tracker.error
+    if report.failed:
+        lines = "\n  ".join(f"{k}: {v}" for k, v in sorted(report.failed.items()))
+        raise SweepFailed(
+            f"{len(report.failed)} runs failed after {cfg.retries} retries (the other "
+            f"{report.done} are stored; re-submit to retry):\n  {lines}",
+            report,
+        )
+    return report
+
+
+def track_sweep(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> SweepTracker:
+    """Bring MLflow up to date from the store (``cascadesweep track``); returns the tracker.
+
+    Raises
+    ------
+    CascadesweepError
+        When the tracking URI cannot be reached.
+    """
+    store = RunStore(cfg.store)
+    tracker = SweepTracker(cfg, echo=echo, enabled=True)
+    if not tracker.start():
+        raise CascadesweepError(f"cannot bring tracking up to date: {tracker.error}")
+    summaries = store.summaries()
+    specs = plan_runs(cfg, summaries)
+    tracker.sync(specs, summaries)
+    done = sum(1 for s in specs if s.key in summaries)
+    tracker.log_sweep_metrics(
+        {
+            "runs_done": done,
+            "runs_planned": len(specs),
+            "avalanches": sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries),
+        },
+        step=done,
+    )
+    tracker.finish("FINISHED" if done == len(specs) else "KILLED")
+    if tracker.error:
+        raise CascadesweepError(f"tracking update failed: {tracker.error}")
+    return tracker

@@ -1,0 +1,486 @@
+"""The run store: a Zarr v3 hierarchy with one group per run, written atomically.
+
+Layout (a local directory, or any fsspec URL)::
+
+    <store>/zarr.json                  root group
+    <store>/runs/zarr.json             group of the runs
+    <store>/runs/<run_key>/...         one run's catalogue (xarray -> Zarr v3)
+    <store>/complete/zarr.json         group of the completion markers
+    <store>/complete/<run_key>/zarr.json   the run's marker (group attributes), written last
+    <store>/.tmp/                      local writes in progress (never read)
+
+Every node is a valid Zarr v3 group or array (the marker is a group whose
+attribute ``cascadesweep_complete`` holds it), so Zarr tools can walk the
+store. A run exists for readers only when its marker exists, names its key
+and lists the group's files with their sizes; :meth:`RunStore.open_run`
+also checks every file's SHA-256 against the marker before returning data,
+so a torn or altered group is never read, and it is recomputed by the next
+submit. Locally a run is written under ``.tmp/<key>-<uuid>`` and made visible
+by one ``os.rename`` (then marked complete, the marker also renamed into
+place); on object stores the marker, a single object written last, is the
+commit.
+
+The marker also carries a small summary of the run (thresholds, avalanche
+and dropped counts, kernel time, particle updates) so status and tracking
+never need to open the catalogues. ``content_sha256`` is a digest of the
+run's deterministic content: every file of the group except the marker, with
+the volatile attributes (:data:`VOLATILE_ATTRS`, timings) removed from the
+group's ``zarr.json``; two computations of the same run key give the same
+digest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import time
+import uuid
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import fsspec
+import numpy as np
+import xarray as xr
+
+from cascadesweep.catalogue import concat_catalogues, stack_runs
+from cascadesweep.errors import StoreError
+from cascadesweep.sweep.config import is_url
+
+MARKER_ATTR = "cascadesweep_complete"
+MARKER_FORMAT = 1
+RUNS = "runs"
+COMPLETE = "complete"
+TMP = ".tmp"
+#: Attributes that differ between two computations of the same run (timings, host).
+VOLATILE_ATTRS = frozenset(
+    {
+        "kernel_seconds",
+        "particle_updates_per_second",
+        "wall_seconds",
+        "compile_seconds",
+        "hostname",
+        "written_at",
+    }
+)
+_GROUP_META = json.dumps({"zarr_format": 3, "node_type": "group", "attributes": {}}, indent=2)
+
+
+def _volatile_free_group_meta(raw: bytes) -> bytes:
+    meta = json.loads(raw)
+    attrs = meta.get("attributes", {})
+    meta["attributes"] = {k: v for k, v in attrs.items() if k not in VOLATILE_ATTRS}
+    return json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
+
+
+def content_digest(files: Mapping[str, bytes]) -> str:
+    """Digest of a run group's deterministic content (see module docstring).
+
+    Parameters
+    ----------
+    files
+        Relative path (``/``-separated) -> bytes for every file of the group
+        except the marker.
+    """
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        data = files[rel]
+        if rel == "zarr.json":
+            data = _volatile_free_group_meta(data)
+        h.update(rel.encode() + b"\0" + hashlib.sha256(data).digest())
+    return h.hexdigest()
+
+
+def run_summary(key: str, ds: xr.Dataset) -> dict[str, Any]:
+    """The small summary kept in a run's marker."""
+    attrs = ds.attrs
+    n_particles = attrs.get("n_particles")
+    if n_particles is None:
+        n_particles = round(float(attrs.get("rho", 1.0)) * int(attrs["L"]) ** 2)
+    steps = int(attrs.get("steps", 0)) + int(attrs.get("warmup", 0))
+    return {
+        "key": key,
+        "L": int(attrs["L"]),
+        "eta": float(attrs["eta"]),
+        "seed": int(attrs["seed"]),
+        "thresholds": [float(t) for t in np.asarray(ds["threshold_value"].values)],
+        "n_avalanches": [int(n) for n in np.asarray(ds["n_avalanches"].values)],
+        "dropped": [int(n) for n in np.asarray(ds["dropped"].values)],
+        "kernel_seconds": float(attrs.get("kernel_seconds", 0.0)),
+        "particle_updates": float(n_particles) * steps,
+    }
+
+
+class RunStore:
+    """A Zarr v3 store of run catalogues.
+
+    Parameters
+    ----------
+    url
+        A local directory (created on the first write) or an fsspec URL
+        (``s3://bucket/prefix``, ``memory://name``, ...).
+    storage_options
+        Passed to fsspec for URLs.
+    """
+
+    def __init__(self, url: str | Path, storage_options: Mapping[str, Any] | None = None):
+        text = str(url)
+        if text.startswith("file://"):
+            text = text[len("file://") :]
+        self.url = text
+        self.storage_options = dict(storage_options or {})
+        self.local = not is_url(text)
+        if self.local:
+            self.root = Path(text)
+        else:
+            self.fs, self._root = fsspec.core.url_to_fs(text, **self.storage_options)
+
+    def __repr__(self) -> str:
+        return f"RunStore({self.url!r})"
+
+    # -- paths and raw files -------------------------------------------------------------
+    def _path(self, *parts: str) -> str:
+        if self.local:
+            return str(self.root.joinpath(*parts))
+        return "/".join([self._root.rstrip("/"), *parts])
+
+    def _read_bytes(self, path: str) -> bytes:
+        if self.local:
+            return Path(path).read_bytes()
+        return bytes(self.fs.cat_file(path))
+
+    def _list_files(self, key: str) -> dict[str, int]:
+        """Relative path -> size of every file of a run group."""
+        base = self._path(RUNS, key)
+        out: dict[str, int] = {}
+        if self.local:
+            for dirpath, _, names in os.walk(base):
+                for name in names:
+                    full = os.path.join(dirpath, name)
+                    rel = os.path.relpath(full, base).replace(os.sep, "/")
+                    out[rel] = os.path.getsize(full)
+            return out
+        if not self.fs.exists(base):
+            return out
+        for full, info in self.fs.find(base, detail=True).items():
+            rel = full[len(base.rstrip("/")) + 1 :]
+            out[rel] = int(info["size"])
+        return out
+
+    def _read_group_files(self, key: str) -> dict[str, bytes]:
+        base = self._path(RUNS, key)
+        return {rel: self._read_bytes(f"{base}/{rel}") for rel in self._list_files(key)}
+
+    def _children(self, *parts: str) -> list[str]:
+        base = self._path(*parts)
+        if self.local:
+            if not os.path.isdir(base):
+                return []
+            return sorted(e.name for e in os.scandir(base) if e.is_dir())
+        if not self.fs.exists(base):
+            return []
+        return sorted(
+            e["name"].rstrip("/").rsplit("/", 1)[-1]
+            for e in self.fs.ls(base, detail=True)
+            if e["type"] == "directory"
+        )
+
+    # -- structure -----------------------------------------------------------------------
+    def ensure(self) -> None:
+        """Create the root, ``runs``, ``complete`` (and local ``.tmp``) groups (idempotent)."""
+        groups = [(), (RUNS,), (COMPLETE,)] + ([(TMP,)] if self.local else [])
+        for parts in groups:
+            meta = self._path(*parts, "zarr.json")
+            if self.local:
+                if not os.path.exists(meta):
+                    os.makedirs(os.path.dirname(meta), exist_ok=True)
+                    tmp = f"{meta}.{uuid.uuid4().hex}"
+                    Path(tmp).write_text(_GROUP_META)
+                    os.replace(tmp, meta)
+            elif not self.fs.exists(meta):
+                self.fs.pipe_file(meta, _GROUP_META.encode())
+
+    def exists(self) -> bool:
+        """True when the store has been created."""
+        meta = self._path("zarr.json")
+        return os.path.exists(meta) if self.local else bool(self.fs.exists(meta))
+
+    # -- markers -------------------------------------------------------------------------
+    def read_marker(self, key: str) -> dict[str, Any] | None:
+        """The completion marker of a run, or ``None`` when the run is not complete.
+
+        A marker counts only if it parses, names ``key`` and every file of the
+        run group exists with the size it lists, and no other file exists (a
+        cheap check; :meth:`verify_run` also compares SHA-256 digests).
+        """
+        try:
+            meta = json.loads(self._read_bytes(self._path(COMPLETE, key, "zarr.json")))
+            marker = meta["attributes"][MARKER_ATTR]
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+        if not isinstance(marker, dict) or marker.get("key") != key:
+            return None
+        files = marker.get("files")
+        if not isinstance(files, dict):
+            return None
+        sizes = self._list_files(key)
+        if set(sizes) != set(files):
+            return None
+        if any(sizes[rel] != entry.get("size") for rel, entry in files.items()):
+            return None
+        return marker
+
+    def complete_keys(self) -> set[str]:
+        """Keys of every complete run (valid marker); torn groups are left out."""
+        return set(self.summaries())
+
+    def summaries(self) -> dict[str, dict[str, Any]]:
+        """Key -> summary (from the marker) of every complete run."""
+        out = {}
+        for key in self._children(COMPLETE):
+            marker = self.read_marker(key)
+            if marker is not None:
+                out[key] = marker["summary"]
+        return out
+
+    def markers(self) -> dict[str, dict[str, Any]]:
+        """Key -> full marker of every complete run."""
+        out = {}
+        for key in self._children(COMPLETE):
+            marker = self.read_marker(key)
+            if marker is not None:
+                out[key] = marker
+        return out
+
+    def torn_keys(self) -> set[str]:
+        """Run groups present without a valid marker (invisible; recomputed on submit)."""
+        return {k for k in self._children(RUNS) if self.read_marker(k) is None}
+
+    def verify_run(self, key: str) -> bool:
+        """True when the run is complete and every file matches the marker's SHA-256."""
+        marker = self.read_marker(key)
+        if marker is None:
+            return False
+        files = self._read_group_files(key)
+        return set(files) == set(marker["files"]) and all(
+            hashlib.sha256(data).hexdigest() == marker["files"][rel]["sha256"]
+            for rel, data in files.items()
+        )
+
+    # -- write ---------------------------------------------------------------------------
+    def write_run(self, key: str, ds: xr.Dataset) -> dict[str, Any]:
+        """Write a run's catalogue atomically and return its marker.
+
+        Idempotent: when the run is already complete nothing is written and the
+        existing marker is returned (two computations of a key are identical).
+        A torn group of the same key is replaced.
+
+        Raises
+        ------
+        StoreError
+            When the store cannot be written.
+        """
+        existing = self.read_marker(key)
+        if existing is not None:
+            return existing
+        try:
+            self.ensure()
+            if self.local:
+                return self._write_local(key, ds)
+            return self._write_remote(key, ds)
+        except OSError as exc:
+            raise StoreError(f"cannot write run {key} to {self.url}: {exc}") from exc
+
+    @staticmethod
+    def _to_zarr(ds: xr.Dataset, target: Any) -> None:
+        ds = ds.copy()
+        for var in ds.variables.values():
+            var.encoding = {}
+        ds.to_zarr(target, mode="w-", zarr_format=3, consolidated=False)
+
+    @staticmethod
+    def _marker_meta(key: str, ds: xr.Dataset, files: Mapping[str, bytes]) -> dict[str, Any]:
+        marker = {
+            "format": MARKER_FORMAT,
+            "key": key,
+            "files": {
+                rel: {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+                for rel, data in sorted(files.items())
+            },
+            "content_sha256": content_digest(files),
+            "summary": run_summary(key, ds),
+            "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+        return {"zarr_format": 3, "node_type": "group", "attributes": {MARKER_ATTR: marker}}
+
+    def _write_local(self, key: str, ds: xr.Dataset) -> dict[str, Any]:
+        tmp = self.root / TMP / f"{key}-{uuid.uuid4().hex}"
+        tmp_marker = self.root / TMP / f"marker-{key}-{uuid.uuid4().hex}"
+        dest = self.root / RUNS / key
+        try:
+            self._to_zarr(ds, str(tmp))
+            files = {
+                p.relative_to(tmp).as_posix(): p.read_bytes() for p in tmp.rglob("*") if p.is_file()
+            }
+            meta = self._marker_meta(key, ds, files)
+            _fsync_tree(tmp)
+            if dest.exists():
+                self._remove_torn(key)
+            try:
+                os.rename(tmp, dest)
+            except OSError:
+                # Another writer made the group visible first: keep theirs (same content).
+                done = self.read_marker(key)
+                if done is not None:
+                    return done
+                if self._list_files(key) != {r: len(b) for r, b in files.items()}:
+                    raise
+            _fsync_dir(dest.parent)
+            tmp_marker.mkdir()
+            (tmp_marker / "zarr.json").write_text(json.dumps(meta, indent=1))
+            _fsync_tree(tmp_marker)
+            marker_dir = self.root / COMPLETE / key
+            if marker_dir.exists():
+                shutil.rmtree(marker_dir, ignore_errors=True)  # stale marker of a torn group
+            try:
+                os.rename(tmp_marker, marker_dir)
+            except OSError:
+                done = self.read_marker(key)
+                if done is None:
+                    raise
+                return done
+            _fsync_dir(marker_dir.parent)
+            return dict(meta["attributes"][MARKER_ATTR])
+        finally:
+            for path in (tmp, tmp_marker):
+                if path.exists():
+                    shutil.rmtree(path, ignore_errors=True)
+
+    def _remove_torn(self, key: str) -> None:
+        """Delete a torn group (and any stale marker): locally moved aside first."""
+        if self.read_marker(key) is not None:
+            return
+        if self.local:
+            for part in (COMPLETE, RUNS):
+                src = self.root / part / key
+                trash = self.root / TMP / f"torn-{part}-{key}-{uuid.uuid4().hex}"
+                with contextlib.suppress(FileNotFoundError):
+                    os.rename(src, trash)
+                    shutil.rmtree(trash, ignore_errors=True)
+        else:
+            for part in (COMPLETE, RUNS):
+                path = self._path(part, key)
+                if self.fs.exists(path):
+                    self.fs.rm(path, recursive=True)
+
+    def _write_remote(self, key: str, ds: xr.Dataset) -> dict[str, Any]:
+        from zarr.storage import FsspecStore
+
+        self._remove_torn(key)
+        zstore = FsspecStore.from_mapper(self.fs.get_mapper(self._path(RUNS, key)))
+        self._to_zarr(ds, zstore)
+        meta = self._marker_meta(key, ds, self._read_group_files(key))
+        self.fs.pipe_file(self._path(COMPLETE, key, "zarr.json"), json.dumps(meta).encode())
+        return dict(meta["attributes"][MARKER_ATTR])
+
+    # -- read ----------------------------------------------------------------------------
+    def open_run(self, key: str) -> xr.Dataset:
+        """Load one complete run's catalogue into memory, after checking its checksums.
+
+        Raises
+        ------
+        StoreError
+            When the run is missing, torn, or its files do not match the marker.
+        """
+        if self.read_marker(key) is None:
+            raise StoreError(f"run {key} is not complete in {self.url}")
+        if not self.verify_run(key):
+            raise StoreError(
+                f"run {key} in {self.url} does not match its checksums (corrupted); "
+                "re-submit the sweep to recompute it"
+            )
+        target: Any = self._path(RUNS, key)
+        if not self.local:
+            from zarr.storage import FsspecStore
+
+            target = FsspecStore.from_mapper(self.fs.get_mapper(target), read_only=True)
+        with xr.open_zarr(target, consolidated=False, zarr_format=3) as ds:
+            return ds.load()
+
+    def invalidate(self, key: str) -> None:
+        """Forget a run (marker first, then its group) so the next submit recomputes it."""
+        if self.local:
+            for part in (COMPLETE, RUNS):
+                src = self.root / part / key
+                trash = self.root / TMP / f"drop-{part}-{key}-{uuid.uuid4().hex}"
+                with contextlib.suppress(FileNotFoundError):
+                    os.rename(src, trash)
+                    shutil.rmtree(trash, ignore_errors=True)
+        else:
+            for part in (COMPLETE, RUNS):
+                path = self._path(part, key)
+                if self.fs.exists(path):
+                    self.fs.rm(path, recursive=True)
+
+    def load_catalogue(self, keys: Iterable[str] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
+        """The concatenated avalanche table and the stacked per-run variables.
+
+        Parameters
+        ----------
+        keys
+            Runs to load (default: every complete run, in key order).
+
+        Returns
+        -------
+        (xr.Dataset, xr.Dataset)
+            :func:`~cascadesweep.catalogue.concat_catalogues` and
+            :func:`~cascadesweep.catalogue.stack_runs` of the runs.
+
+        Raises
+        ------
+        StoreError
+            When there is no run, or a run is incomplete or corrupted.
+        """
+        chosen = sorted(self.complete_keys()) if keys is None else list(keys)
+        if not chosen:
+            raise StoreError(f"no complete runs in {self.url}")
+        cats = [self.open_run(k) for k in chosen]
+        return concat_catalogues(cats), stack_runs(cats)
+
+    def clean_temporaries(self, older_than_s: float = 24 * 3600.0) -> int:
+        """Delete local temporaries older than ``older_than_s`` (crashed writers); count."""
+        tmp_dir = self.root / TMP if self.local else None
+        if tmp_dir is None or not tmp_dir.is_dir():
+            return 0
+        now = time.time()
+        n = 0
+        for entry in os.scandir(tmp_dir):
+            if entry.is_dir() and now - entry.stat().st_mtime > older_than_s:
+                shutil.rmtree(entry.path, ignore_errors=True)
+                n += 1
+        return n
+
+
+def _fsync_tree(path: Path) -> None:
+    for dirpath, _, names in os.walk(path):
+        for name in names:
+            fd = os.open(os.path.join(dirpath, name), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        _fsync_dir(Path(dirpath))
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -1,0 +1,424 @@
+"""MLflow tracking: the one writer, on the client side.
+
+Workers never touch MLflow; the submitting client (and the aggregation job)
+write through the functions here. The store is the source of truth: every
+MLflow record can be rebuilt from it (:meth:`SweepTracker.sync`, the
+``cascadesweep track`` command), and a tracking failure never stops a sweep.
+
+Layout in MLflow
+----------------
+* one **experiment** per sweep, named after the sweep (``cfg.name``);
+* one **parent run** per sweep, tags ``cascadesweep.sweep=<name>`` and
+  ``cascadesweep.role=sweep``; the sweep file is its artifact
+  ``config/<file name>``, the resolved config ``config/resolved.json``;
+* one **child run** per sweep cell (L, eta, threshold rule), tags
+  ``mlflow.parentRunId``, ``cascadesweep.role=cell`` and
+  ``cascadesweep.cell=L=8,eta=0.1,rule=c2.5``; params L, eta, rule,
+  threshold_rad, variant; metrics runs_done, runs_planned, avalanches,
+  dropped, kernel_seconds, particle_updates_per_second (logged with
+  ``step = runs_done`` and only when they change); artifact ``runs.json``
+  with the run keys of the cell.
+
+Tags (constants below) that other jobs may rely on: :data:`TAG_SWEEP`,
+:data:`TAG_ROLE`, :data:`TAG_CELL`, :data:`TAG_KEY` (the key a child run is
+upserted by, for any role), :data:`TAG_STORE` (the store URL),
+:data:`TAG_RUN_KEY` (for records about one stored run),
+:data:`TAG_CONFIG_DIGEST`.
+
+Reusable pieces (for ``cascadesweep aggregate``)::
+
+    client = tracking_client(cfg.tracking_uri)
+    exp_id = ensure_experiment(client, cfg)
+    parent = get_sweep_run_id(client, cfg)                 # get or create, by tag
+    child = upsert_child_run(client, exp_id, parent, role="aggregate",
+                             key="eta=0.1,rule=c2.5", params={...}, metrics={...})
+
+Default tracking is a SQLite file (``cfg.tracking_uri``, see
+:mod:`cascadesweep.sweep.config`) with artifacts in ``mlartifacts/`` beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.plan import CellStatus, RunSpec, summarize_cells
+
+TAG_SWEEP = "cascadesweep.sweep"
+TAG_ROLE = "cascadesweep.role"
+TAG_CELL = "cascadesweep.cell"
+TAG_KEY = "cascadesweep.key"
+TAG_STORE = "cascadesweep.store"
+TAG_RUN_KEY = "cascadesweep.run_key"
+TAG_CONFIG_DIGEST = "cascadesweep.config_sha256"
+ROLE_SWEEP = "sweep"
+ROLE_CELL = "cell"
+PARENT_TAG = "mlflow.parentRunId"
+
+Echo = Callable[[str], None]
+
+
+class TrackingUnavailable(RuntimeError):
+    """The tracking server cannot be reached (the sweep goes on without it)."""
+
+
+def _is_http(uri: str) -> bool:
+    return uri.startswith(("http://", "https://"))
+
+
+def check_tracking(uri: str, timeout: float = 3.0) -> None:
+    """Raise :class:`TrackingUnavailable` unless ``uri`` answers quickly.
+
+    HTTP servers must answer ``/health``; SQLite files must have a writable
+    directory. Other schemes (databricks, ...) are not probed.
+    """
+    if _is_http(uri):
+        url = uri.rstrip("/") + "/health"
+        try:
+            with urllib.request.urlopen(url, timeout=timeout) as resp:
+                if resp.status != 200:
+                    raise TrackingUnavailable(f"{url} answered HTTP {resp.status}")
+        except (urllib.error.URLError, OSError, ValueError) as exc:
+            raise TrackingUnavailable(f"tracking server {uri} is unreachable: {exc}") from None
+    elif uri.startswith("sqlite:///"):
+        path = Path(uri[len("sqlite:///") :])
+        parent = path.parent
+        if not (parent.is_dir() and os.access(parent, os.W_OK)) and parent.exists():
+            raise TrackingUnavailable(f"cannot write the tracking file {path}")
+
+
+def tracking_client(uri: str) -> Any:
+    """An ``mlflow.MlflowClient`` for ``uri`` (creating a SQLite file's directory)."""
+    from mlflow import MlflowClient
+
+    if uri.startswith("sqlite:///"):
+        Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+    return MlflowClient(tracking_uri=uri)
+
+
+def artifact_root(cfg: SweepConfig) -> str | None:
+    """Artifact location for a new experiment: local dir for SQLite, server default otherwise."""
+    if cfg.tracking_uri.startswith("sqlite:///"):
+        db = Path(cfg.tracking_uri[len("sqlite:///") :])
+        return (db.parent / "mlartifacts" / cfg.name).as_uri()
+    return None
+
+
+def ensure_experiment(client: Any, cfg: SweepConfig) -> str:
+    """Id of the sweep's experiment (named ``cfg.name``), created if missing."""
+    exp = client.get_experiment_by_name(cfg.name)
+    if exp is not None:
+        if exp.lifecycle_stage == "deleted":
+            client.restore_experiment(exp.experiment_id)
+        return str(exp.experiment_id)
+    try:
+        return str(
+            client.create_experiment(
+                cfg.name, artifact_location=artifact_root(cfg), tags={TAG_SWEEP: cfg.name}
+            )
+        )
+    except Exception:
+        exp = client.get_experiment_by_name(cfg.name)  # created concurrently
+        if exp is None:
+            raise
+        return str(exp.experiment_id)
+
+
+def _find_run(client: Any, experiment_id: str, tags: Mapping[str, str]) -> Any | None:
+    flt = " and ".join(f"tags.`{k}` = '{v}'" for k, v in tags.items())
+    runs = client.search_runs(
+        [experiment_id], filter_string=flt, max_results=2, order_by=["attributes.start_time ASC"]
+    )
+    return runs[0] if runs else None
+
+
+def get_sweep_run_id(client: Any, cfg: SweepConfig, create: bool = True) -> str | None:
+    """The parent run id of a sweep (tags ``cascadesweep.sweep``, ``cascadesweep.role=sweep``).
+
+    Creates the run (with the sweep file as an artifact) when missing and
+    ``create`` is true; otherwise returns ``None``.
+    """
+    exp_id = ensure_experiment(client, cfg)
+    found = _find_run(client, exp_id, {TAG_SWEEP: cfg.name, TAG_ROLE: ROLE_SWEEP})
+    if found is not None:
+        return str(found.info.run_id)
+    if not create:
+        return None
+    run = client.create_run(
+        exp_id,
+        run_name=f"sweep {cfg.name}",
+        tags={TAG_SWEEP: cfg.name, TAG_ROLE: ROLE_SWEEP, TAG_STORE: cfg.store},
+    )
+    run_id = str(run.info.run_id)
+    g, m = cfg.grid, cfg.model
+    params = {
+        "L": json.dumps(g.L),
+        "eta": json.dumps(g.eta),
+        "thresholds": json.dumps([r.label for r in g.thresholds]),
+        "seeds": json.dumps(g.seeds),
+        "target_avalanches": str(g.target_avalanches),
+        "variant": m.variant.value,
+        "perturbations_per_run": str(m.perturbations),
+        "perturb_every": str(m.perturb_every),
+        "warmup": str(m.warmup),
+    }
+    _log_batch(client, run_id, params=params)
+    return run_id
+
+
+def _log_batch(
+    client: Any,
+    run_id: str,
+    params: Mapping[str, Any] | None = None,
+    metrics: Mapping[str, float] | None = None,
+    tags: Mapping[str, str] | None = None,
+    step: int = 0,
+) -> None:
+    import time
+
+    from mlflow.entities import Metric, Param, RunTag
+
+    now = int(time.time() * 1000)
+    client.log_batch(
+        run_id,
+        metrics=[Metric(k, float(v), now, step) for k, v in (metrics or {}).items()],
+        params=[Param(k, str(v)) for k, v in (params or {}).items()],
+        tags=[RunTag(k, str(v)) for k, v in (tags or {}).items()],
+    )
+
+
+_SEARCH: Any = object()
+
+
+def child_runs(client: Any, experiment_id: str, parent_run_id: str, role: str) -> dict[str, Any]:
+    """Key (tag ``cascadesweep.key``) -> run of every child of ``parent_run_id`` with ``role``."""
+    flt = f"tags.`{PARENT_TAG}` = '{parent_run_id}' and tags.`{TAG_ROLE}` = '{role}'"
+    out: dict[str, Any] = {}
+    token = None
+    while True:
+        page = client.search_runs(
+            [experiment_id], filter_string=flt, max_results=1000, page_token=token,
+            order_by=["attributes.start_time ASC"],
+        )
+        for run in page:
+            out.setdefault(run.data.tags.get(TAG_KEY, ""), run)
+        token = page.token
+        if not token:
+            return out
+
+
+def upsert_child_run(
+    client: Any,
+    experiment_id: str,
+    parent_run_id: str,
+    *,
+    role: str,
+    key: str,
+    params: Mapping[str, Any] | None = None,
+    metrics: Mapping[str, float] | None = None,
+    tags: Mapping[str, str] | None = None,
+    step: int = 0,
+    run_name: str | None = None,
+    existing: Any = _SEARCH,
+) -> str:
+    """Get or create the child run (``role``, ``key``) of a parent run and log to it.
+
+    The child is found by its tags ``mlflow.parentRunId``, ``cascadesweep.role``
+    and ``cascadesweep.key``. Params are logged when the run is created (MLflow
+    params are immutable); metrics are logged at ``step`` only when they
+    differ from the latest values; tags are (over)written every time.
+
+    ``existing`` may pass the child run found beforehand (from
+    :func:`child_runs`), or ``None`` to create it; by default it is searched for.
+
+    Returns
+    -------
+    str
+        The child run id.
+    """
+    ident = {PARENT_TAG: parent_run_id, TAG_ROLE: role, TAG_KEY: key}
+    found = _find_run(client, experiment_id, ident) if existing is _SEARCH else existing
+    if found is None:
+        run = client.create_run(experiment_id, run_name=run_name or key, tags=ident)
+        run_id = str(run.info.run_id)
+        latest: dict[str, float] = {}
+        new_params = params
+    else:
+        run_id = str(found.info.run_id)
+        latest = dict(found.data.metrics)
+        new_params = None
+    changed = {k: float(v) for k, v in (metrics or {}).items() if latest.get(k) != float(v)}
+    _log_batch(client, run_id, params=new_params, metrics=changed, tags=tags, step=step)
+    return run_id
+
+
+def log_text_artifact(client: Any, run_id: str, name: str, text: str, path: str = "") -> None:
+    """Write ``text`` as the artifact ``path/name`` of a run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        file = Path(tmp) / name
+        file.write_text(text)
+        client.log_artifact(run_id, str(file), artifact_path=path or None)
+
+
+class SweepTracker:
+    """The submitting client's MLflow writer for one sweep; never raises.
+
+    Every call is guarded: the first failure (server down, database locked,
+    ...) disables tracking for the rest of the session and prints a note;
+    the results stay in the store and ``cascadesweep track FILE`` (or the next
+    submit) catches MLflow up.
+
+    Parameters
+    ----------
+    cfg
+        The sweep.
+    echo
+        Where notes go (``print`` to stderr by default).
+    """
+
+    def __init__(self, cfg: SweepConfig, echo: Echo | None = None, enabled: bool | None = None):
+        self.cfg = cfg
+        self.echo = echo or _stderr
+        self.enabled = cfg.tracking.enabled if enabled is None else enabled
+        self.error: str | None = None
+        self.client: Any = None
+        self.experiment_id: str | None = None
+        self.parent_run_id: str | None = None
+        self._cell_runs: dict[str, str] = {}
+
+    def _fail(self, exc: BaseException) -> None:
+        self.error = f"{type(exc).__name__}: {exc}"
+        self.enabled = False
+        self.echo(
+            f"tracking disabled for this session ({self.error.splitlines()[0][:300]}); "
+            f"every result is in the store: run `cascadesweep track` once MLflow is back"
+        )
+
+    @property
+    def active(self) -> bool:
+        return self.enabled and self.parent_run_id is not None
+
+    def start(self) -> bool:
+        """Probe the tracking URI, open the experiment and the parent run (RUNNING)."""
+        if not self.enabled:
+            return False
+        try:
+            check_tracking(self.cfg.tracking_uri)
+            self.client = tracking_client(self.cfg.tracking_uri)
+            self.experiment_id = ensure_experiment(self.client, self.cfg)
+            self.parent_run_id = get_sweep_run_id(self.client, self.cfg)
+            run = self.client.get_run(self.parent_run_id)
+            if run.info.status != "RUNNING":
+                self.client.update_run(self.parent_run_id, status="RUNNING")
+            if run.data.tags.get(TAG_CONFIG_DIGEST) != self.cfg.digest:
+                self._log_config()
+        except Exception as exc:
+            self._fail(exc)
+            return False
+        return True
+
+    def _log_config(self) -> None:
+        assert self.parent_run_id is not None
+        name = self.cfg.source_path.name if self.cfg.source_path else f"{self.cfg.name}.yaml"
+        text = self.cfg.source_text or json.dumps(self.cfg.model_dump(mode="json"), indent=2)
+        log_text_artifact(self.client, self.parent_run_id, name, text, "config")
+        resolved = json.dumps(self.cfg.model_dump(mode="json"), indent=2)
+        log_text_artifact(self.client, self.parent_run_id, "resolved.json", resolved, "config")
+        self.client.set_tag(self.parent_run_id, TAG_CONFIG_DIGEST, self.cfg.digest)
+
+    def log_cells(self, cells: Sequence[CellStatus]) -> None:
+        """Upsert the child run of each cell with its counts and throughput."""
+        if not self.active:
+            return
+        assert self.experiment_id is not None and self.parent_run_id is not None
+        try:
+            known = child_runs(self.client, self.experiment_id, self.parent_run_id, ROLE_CELL)
+            for c in cells:
+                run_id = upsert_child_run(
+                    self.client,
+                    self.experiment_id,
+                    self.parent_run_id,
+                    role=ROLE_CELL,
+                    key=c.cell_id,
+                    run_name=c.cell_id,
+                    params={
+                        "L": c.L,
+                        "eta": c.eta,
+                        "rule": c.rule,
+                        "threshold_rad": c.threshold,
+                        "variant": self.cfg.model.variant.value,
+                    },
+                    metrics={
+                        "runs_done": c.runs_done,
+                        "runs_planned": c.runs_planned,
+                        "avalanches": c.avalanches,
+                        "dropped": c.dropped,
+                        "kernel_seconds": c.kernel_seconds,
+                        "particle_updates_per_second": c.updates_per_second,
+                    },
+                    tags={TAG_SWEEP: self.cfg.name, TAG_CELL: c.cell_id},
+                    step=c.runs_done,
+                    existing=known.get(c.cell_id),
+                )
+                if self._cell_runs.get(c.cell_id) != ",".join(c.keys_done):
+                    log_text_artifact(
+                        self.client, run_id, "runs.json", json.dumps(sorted(c.keys_done))
+                    )
+                    self._cell_runs[c.cell_id] = ",".join(c.keys_done)
+        except Exception as exc:
+            self._fail(exc)
+
+    def sync(self, specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]) -> None:
+        """Bring every cell's child run up to date from the store's summaries."""
+        if self.active:
+            self.log_cells(summarize_cells(self.cfg, specs, summaries))
+
+    def log_sweep_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        """Metrics of the parent run (totals, wall time, throughput)."""
+        if not self.active:
+            return
+        assert self.parent_run_id is not None
+        try:
+            _log_batch(self.client, self.parent_run_id, metrics=metrics, step=step)
+        except Exception as exc:
+            self._fail(exc)
+
+    def finish(self, status: str = "FINISHED") -> None:
+        """Mark the parent run FINISHED / KILLED / FAILED."""
+        if not self.active:
+            return
+        assert self.parent_run_id is not None
+        try:
+            self.client.set_terminated(self.parent_run_id, status=status)
+        except Exception as exc:
+            self._fail(exc)
+
+
+def _stderr(msg: str) -> None:
+    import sys
+
+    print(msg, file=sys.stderr, flush=True)
+
+
+def ui_command(cfg: SweepConfig, port: int = 5000) -> list[str] | None:
+    """The ``mlflow server`` command serving a sweep's local tracking store on 127.0.0.1.
+
+    Returns ``None`` when the tracking URI is already a server (nothing to start).
+    """
+    import sys
+
+    uri = cfg.tracking_uri
+    if _is_http(uri):
+        return None
+    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri]
+    root = artifact_root(cfg)
+    if root is not None:
+        cmd += ["--default-artifact-root", str(Path(root.removeprefix("file://")).parent)]
+    return [*cmd, "--host", "127.0.0.1", "--port", str(port), "--workers", "1"]
