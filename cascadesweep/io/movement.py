@@ -77,9 +77,7 @@ def from_movement_dataset(
             frames = np.round(t * fps).astype(np.int64)
         elif unit != "seconds":
             frames = np.round(t).astype(np.int64)
-    individuals = (
-        [str(v) for v in ds["individuals"].values] if "individuals" in ds.coords else None
-    )
+    individuals = [str(v) for v in ds["individuals"].values] if "individuals" in ds.coords else None
     conf = None
     if "confidence" in ds and "keypoints" not in ds["confidence"].dims:
         c = ds["confidence"]

@@ -44,9 +44,7 @@ def _individual_name(path: Path, common: str) -> str:
     return name.lstrip("_") or stem
 
 
-def load_trex(
-    path: str | Path | Sequence[str | Path], *, fps: float | None = None
-) -> xr.Dataset:
+def load_trex(path: str | Path | Sequence[str | Path], *, fps: float | None = None) -> xr.Dataset:
     """Read a TRex export: a folder of ``.npz`` files, or the files themselves.
 
     Each file holds one individual: ``X``, ``Y`` (in TRex's calibrated units,
@@ -92,21 +90,25 @@ def load_trex(
             lengths["missing"] = miss.size
         if len(set(lengths.values())) != 1:
             raise TrajectoryError(f"{f}: columns have different lengths {lengths}")
-        if fr is None:
+        if fr is not None:
+            fr_idx = fr.astype(np.int64)
+        else:
             assert t is not None
             period = float(np.median(np.diff(t))) if t.size > 1 else float("nan")
-            fr = np.round((t - t[0]) / period) if period > 0 else np.arange(t.size)
+            fr_idx = (np.round((t - t[0]) / period) if period > 0 else np.arange(t.size)).astype(
+                np.int64
+            )
         if t is not None and t.size > 1:
-            dt = np.diff(t) / np.maximum(np.diff(fr), 1)
+            dt = np.diff(t) / np.maximum(np.diff(fr_idx), 1)
             periods.append(float(np.median(dt)))
         xy = np.stack([x, y], axis=1)
         if miss is not None:
             xy[miss.astype(bool)] = np.nan
-        frames.append(fr.astype(np.int64))
+        frames.append(fr_idx)
         xys.append(xy)
         names.append(_individual_name(f, common))
-    for f, fr in zip(files, frames, strict=True):
-        if fr.size > 1 and np.any(np.diff(fr) <= 0):
+    for f, fr_idx in zip(files, frames, strict=True):
+        if fr_idx.size > 1 and np.any(np.diff(fr_idx) <= 0):
             raise TrajectoryError(f"{f}: frame indices are not strictly increasing")
     frame, pos = align_by_frame(frames, xys)
     fps_source = "given" if fps else ""
