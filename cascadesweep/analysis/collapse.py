@@ -1,0 +1,487 @@
+"""Data collapse of complementary cumulative distributions, for thresholds and system sizes.
+
+One engine, two uses. Curves ``P_c(x; lambda)`` measured at several values of
+a control ``lambda`` are assumed to obey ``P_c(x) = x**(1 - tau) F(x / s_c)``
+with a cut-off ``s_c ~ lambda**c``. Then
+
+    ``Y = lambda**(c (tau - 1)) P_c``  against  ``X = x lambda**(-c)``
+
+collapses onto ``X**(1 - tau) F(X)``. The engine fits ``(tau, c)``.
+
+Sign conventions (``convention``):
+
+``"size"`` (finite-size scaling, paper Eq. 6, control ``L``)
+    ``s_c = L**D``: ``c = D``; rescaled ``L**(D (tau-1)) P_c`` against
+    ``s / L**D``. (The paper prints ``s L^D``; with ``s_c ~ L^D`` the
+    argument of the scaling function is ``s / L^D``.)
+``"threshold"`` (tracked data, paper Eq. 4, control ``phi_th``)
+    ``s_c = phi**(-sigma)``: ``c = -sigma``; rescaled
+    ``phi**(sigma (1 - tau)) P_c`` against ``s phi**sigma``.
+``"generic"``
+    reports ``c`` itself.
+
+Quality measures
+----------------
+``objective`` (the paper's, Methods "Numerical data collapse analysis"): in
+the interval of ``log10 X`` common to all curves, each curve's ``log10 Y`` is
+interpolated by a spline of order 2 at 10 equispaced points; the objective is
+the sum over the points of the variance across curves. It is minimised.
+Its value has no absolute meaning (it scales with the data).
+
+``quality`` (normalised, in the spirit of Houdayer & Hartmann, PRB 70, 014418):
+the mean over all points of ``(y_ij - ybar_ij)**2 / (dy_ij**2 + dybar_ij**2)``
+where ``ybar_ij`` is the mean of the other curves interpolated (linearly in
+log-log) at ``X_ij`` and ``dy`` the binomial error of ``log10 P_c``. It is
+about 1 when the curves agree within their statistical errors and grows as
+the square of the misfit in units of the errors: ``quality <= 3`` is reported
+as a good collapse.
+
+Errors come from a bootstrap over runs (the independent units); runs that
+feed several curves (several thresholds of one recording) are resampled
+jointly, so curves keep their correlations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+from scipy.optimize import minimize
+
+from cascadesweep.analysis.distributions import (
+    _as_samples,
+    bootstrap_weights,
+    log_spaced_points,
+    run_counts_above,
+)
+from cascadesweep.errors import AnalysisError, InputError
+
+__all__ = ["CollapseResult", "collapse_ccdfs", "collapse_objective", "collapse_quality"]
+
+GOOD_QUALITY = 3.0
+_CONVENTIONS = {"size": ("D", 1.0), "threshold": ("sigma", -1.0), "generic": ("c", 1.0)}
+_PENALTY = 1e6
+
+
+@dataclass
+class CollapseResult:
+    """Result of :func:`collapse_ccdfs`.
+
+    Attributes
+    ----------
+    convention, exponent_name
+        ``"size"`` (``D``), ``"threshold"`` (``sigma``) or ``"generic"`` (``c``).
+    control
+        The control value of each curve.
+    tau, tau_err, exponent, exponent_err, c, c_err
+        Fitted exponents (``c`` is the cut-off exponent, ``s_c ~ lambda**c``;
+        ``exponent`` is ``D = c`` or ``sigma = -c``) and bootstrap errors.
+    objective
+        The paper's objective at the optimum.
+    quality
+        The normalised quality at the optimum (about 1: collapse within errors).
+    quality_fit
+        ``(tau, c)`` minimising the normalised quality (a second estimate).
+    good
+        ``quality <= GOOD_QUALITY``.
+    overlap
+        The common ``log10 X`` interval at the optimum.
+    starts
+        Every start of the multistart and the optimum it reached.
+    curves
+        Per curve: ``x``, ``p`` (the ccdf points used), ``dlogp`` (errors of
+        ``log10 p``).
+    reliable, problems
+        False with the reasons when the numbers should not be trusted.
+    replicates
+        Bootstrap replicates of ``tau`` and ``c``.
+    """
+
+    convention: str
+    exponent_name: str
+    control: np.ndarray
+    tau: float
+    tau_err: float
+    c: float
+    c_err: float
+    exponent: float
+    exponent_err: float
+    objective: float
+    quality: float
+    quality_fit: tuple[float, float]
+    good: bool
+    overlap: tuple[float, float]
+    starts: list[dict[str, float]] = field(default_factory=list)
+    curves: list[dict[str, np.ndarray]] = field(default_factory=list)
+    reliable: bool = True
+    problems: list[str] = field(default_factory=list)
+    replicates: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def rescaled(
+        self, tau: float | None = None, c: float | None = None
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Rescaled curves ``(X, Y)`` at the fitted (or given) exponents."""
+        tau = self.tau if tau is None else tau
+        c = self.c if c is None else c
+        return [
+            (cur["x"] * lam ** (-c), cur["p"] * lam ** (c * (tau - 1.0)))
+            for cur, lam in zip(self.curves, self.control, strict=True)
+        ]
+
+    def summary(self, prefix: str = "") -> dict[str, Any]:
+        """Flat dict of exponents, errors and quality (for tables and MLflow)."""
+        e = self.exponent_name
+        return {
+            f"{prefix}tau": self.tau,
+            f"{prefix}tau_err": self.tau_err,
+            f"{prefix}{e}": self.exponent,
+            f"{prefix}{e}_err": self.exponent_err,
+            f"{prefix}objective": self.objective,
+            f"{prefix}quality": self.quality,
+            f"{prefix}good": self.good,
+            f"{prefix}reliable": self.reliable,
+            f"{prefix}problems": "; ".join(self.problems),
+        }
+
+
+@dataclass
+class _Curves:
+    loglam: np.ndarray  # (K,)
+    logx: list[np.ndarray]
+    logp: list[np.ndarray]
+    dlogp: list[np.ndarray]
+
+
+def _rescale(cv: _Curves, tau: float, c: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    X = [lx - c * ll for lx, ll in zip(cv.logx, cv.loglam, strict=True)]
+    Y = [lp + c * (tau - 1.0) * ll for lp, ll in zip(cv.logp, cv.loglam, strict=True)]
+    return X, Y
+
+
+def _overlap(X: list[np.ndarray]) -> tuple[float, float]:
+    return max(float(x[0]) for x in X), min(float(x[-1]) for x in X)
+
+
+def collapse_objective(
+    cv: _Curves, tau: float, c: float, spline_order: int = 2, n_interp: int = 10
+) -> float:
+    """The paper's collapse objective: summed variance of spline-interpolated curves.
+
+    Returns a large penalty growing with the gap when the rescaled curves
+    share no interval of ``log10 X``.
+    """
+    X, Y = _rescale(cv, tau, c)
+    lo, hi = _overlap(X)
+    if not hi > lo:
+        return _PENALTY * (1.0 + lo - hi)
+    grid = np.linspace(lo, hi, n_interp)
+    vals = np.empty((len(X), n_interp))
+    for i, (x, y) in enumerate(zip(X, Y, strict=True)):
+        vals[i] = make_interp_spline(x, y, k=min(spline_order, x.size - 1))(grid)
+    return float(vals.var(axis=0).sum())
+
+
+def collapse_quality(cv: _Curves, tau: float, c: float) -> float:
+    """Normalised collapse quality: mean squared misfit to the other curves in error units."""
+    X, Y = _rescale(cv, tau, c)
+    num = 0.0
+    n = 0
+    for i in range(len(X)):
+        others = [k for k in range(len(X)) if k != i]
+        xi, yi, di = X[i], Y[i], cv.dlogp[i]
+        ysum = np.zeros(xi.size)
+        vsum = np.zeros(xi.size)
+        cnt = np.zeros(xi.size)
+        for k in others:
+            inside = (xi >= X[k][0]) & (xi <= X[k][-1])
+            if not inside.any():
+                continue
+            ysum[inside] += np.interp(xi[inside], X[k], Y[k])
+            vsum[inside] += np.interp(xi[inside], X[k], cv.dlogp[k] ** 2)
+            cnt[inside] += 1
+        use = (cnt > 0) & (di > 0)
+        if not use.any():
+            continue
+        ybar = ysum[use] / cnt[use]
+        var = di[use] ** 2 + vsum[use] / cnt[use] ** 2
+        num += float(np.sum((yi[use] - ybar) ** 2 / var))
+        n += int(use.sum())
+    return num / n if n else float("inf")
+
+
+def _prepare(
+    curves: Sequence[np.ndarray],
+    control: np.ndarray,
+    runs: Sequence[np.ndarray] | None,
+    n_points: int,
+    min_tail: int,
+    x_min: float | None,
+) -> tuple[np.ndarray, list[dict[str, Any]], np.ndarray, np.ndarray]:
+    """Points, ccdfs and per-run tail counts per curve; run signatures for the bootstrap."""
+    lam = np.asarray(control, dtype=np.float64).ravel()
+    problems = []
+    if len(curves) != lam.size:
+        problems.append(f"{len(curves)} curves for {lam.size} control values")
+    if len(curves) < 2:
+        problems.append(f"a collapse needs at least 2 curves, got {len(curves)}")
+    if lam.size and (np.any(~np.isfinite(lam)) or np.any(lam <= 0)):
+        problems.append(f"control values must be finite and > 0, got {lam.tolist()}")
+    if lam.size != np.unique(lam).size:
+        problems.append(f"control values must be distinct, got {lam.tolist()}")
+    if runs is not None and len(runs) != len(curves):
+        problems.append(f"{len(runs)} run arrays for {len(curves)} curves")
+    if problems:
+        raise InputError("; ".join(problems))
+    data = []
+    all_labels = []
+    for i, smp in enumerate(curves):
+        s_all = _as_samples(smp, f"curve {i} (control {lam[i]:g})")
+        keep = np.ones(s_all.size, bool) if x_min is None else s_all >= x_min
+        s = s_all[keep]
+        if s.size < 2 * min_tail:
+            raise AnalysisError(
+                f"curve {i} (control {lam[i]:g}) has {s.size} samples"
+                f"{'' if x_min is None else f' >= x_min={x_min:g}'}; need at least {2 * min_tail}"
+            )
+        if runs is None:  # independent samples: each its own unit, distinct across curves
+            r = np.arange(s.size, dtype=np.int64) + np.int64(i) * np.int64(2**40)
+        else:
+            r_all = np.asarray(runs[i]).ravel()
+            if r_all.size != s_all.size:
+                raise InputError(f"curve {i}: {r_all.size} run labels for {s_all.size} samples")
+            r = r_all[keep]
+        x = log_spaced_points(s, n_points=n_points, min_tail=min_tail)
+        if x.size < 4:
+            raise AnalysisError(
+                f"curve {i} (control {lam[i]:g}) spans too narrow a range ({x.tolist()}) "
+                "for a collapse: a degenerate distribution"
+            )
+        above, counts, labels = run_counts_above(s, r, x)
+        data.append({"x": x, "above": above, "counts": counts, "labels": labels})
+        all_labels.append(labels)
+    uniq = np.unique(np.concatenate(all_labels))
+    # signature of each run: the set of curves it feeds -> bootstrap strata
+    members: list[list[int]] = [[] for _ in range(uniq.size)]
+    for i, labels in enumerate(all_labels):
+        for j in np.searchsorted(uniq, labels):
+            members[j].append(i)
+    codes: dict[tuple[int, ...], int] = {}
+    sig = np.array([codes.setdefault(tuple(m), len(codes)) for m in members], dtype=np.int64)
+    return lam, data, uniq, sig
+
+
+def _curves_from(
+    lam: np.ndarray, data: list[dict[str, Any]], w: list[np.ndarray] | None
+) -> _Curves:
+    logx, logp, dlogp = [], [], []
+    for i, d in enumerate(data):
+        if w is None:
+            above, n = d["above"].sum(axis=0), d["counts"].sum()
+        else:
+            above, n = w[i] @ d["above"], w[i] @ d["counts"]
+        keep = above > 0
+        p = above[keep] / n
+        logx.append(np.log10(d["x"][keep]))
+        logp.append(np.log10(p))
+        dlogp.append(np.sqrt(np.maximum(1.0 - p, 0.0) / (n * p)) / np.log(10.0))
+    return _Curves(np.log10(lam), logx, logp, dlogp)
+
+
+def _minimise(
+    fun: Any, x0: tuple[float, float], bounds: tuple[tuple[float, float], ...]
+) -> tuple[np.ndarray, float]:
+    def wrapped(v: np.ndarray) -> float:
+        if not (bounds[0][0] <= v[0] <= bounds[0][1] and bounds[1][0] <= v[1] <= bounds[1][1]):
+            return _PENALTY * 10
+        return float(fun(v[0], v[1]))
+
+    res = minimize(
+        wrapped,
+        np.asarray(x0, dtype=np.float64),
+        method="Nelder-Mead",
+        options={"xatol": 1e-4, "fatol": 1e-14, "maxiter": 600},
+    )
+    return res.x, float(res.fun)
+
+
+def _guess(cv: _Curves, data: list[dict[str, Any]]) -> tuple[float, float]:
+    """Starting point: c from how the tail point moves with lambda, tau from a ccdf slope."""
+    tails = np.array([lx[-1] for lx in cv.logx])
+    xc = cv.loglam - cv.loglam.mean()
+    c0 = float(xc @ (tails - tails.mean()) / (xc @ xc))
+    i = int(np.argmax(tails))
+    lx, lp = cv.logx[i], cv.logp[i]
+    m = max(3, lx.size // 3)
+    slope = np.polyfit(lx[:m], lp[:m], 1)[0] if lx[m - 1] > lx[0] else -0.5
+    return float(min(max(1.0 - slope, 1.05), 4.0)), c0
+
+
+def collapse_ccdfs(
+    curves: Sequence[np.ndarray],
+    control: Sequence[float] | np.ndarray,
+    runs: Sequence[np.ndarray] | None = None,
+    *,
+    convention: str = "size",
+    start: tuple[float, float] | None = None,
+    tau_bounds: tuple[float, float] = (0.0, 5.0),
+    n_points: int = 40,
+    min_tail: int = 10,
+    x_min: float | None = None,
+    spline_order: int = 2,
+    n_interp: int = 10,
+    n_boot: int = 100,
+    seed: int | None = 0,
+    min_overlap: float = 0.5,
+) -> CollapseResult:
+    """Fit the exponents that collapse ccdfs measured at several values of a control.
+
+    Parameters
+    ----------
+    curves
+        Per control value, the samples (sizes or durations) whose ccdf is collapsed.
+    control
+        The control value of each curve (``L`` or ``phi_th``), distinct, ``> 0``.
+    runs
+        Per curve, a run label per sample; a label shared between curves
+        (one recording at several thresholds) is resampled jointly. None:
+        samples are independent (bootstrap over samples).
+    convention
+        ``"size"`` (``s_c = L**D``, Eq. 6), ``"threshold"`` (``s_c = phi**-sigma``,
+        Eq. 4) or ``"generic"`` (``s_c = lambda**c``); see the module docstring.
+    start
+        ``(tau, exponent)`` to add to the multistart (in the convention's sign).
+    tau_bounds
+        Range searched for ``tau``.
+    n_points, min_tail, x_min
+        Each ccdf is evaluated at ``n_points`` log-spaced points from
+        ``max(min, x_min)`` to the last value with ``min_tail`` samples above.
+    spline_order, n_interp
+        The paper's objective: spline order and number of interpolation points.
+    n_boot, seed
+        Bootstrap replicates (0: no errors) and their seed.
+    min_overlap
+        Fewest decades of common ``X`` range for a trusted collapse.
+
+    Returns
+    -------
+    CollapseResult
+
+    Raises
+    ------
+    InputError
+        Bad control values, mismatched runs, unknown convention.
+    AnalysisError
+        Fewer than 2 usable curves, or a curve too small or degenerate.
+    """
+    if convention not in _CONVENTIONS:
+        raise InputError(f"convention must be one of {sorted(_CONVENTIONS)}, got {convention!r}")
+    if spline_order < 1 or n_interp < 2:
+        raise InputError(
+            f"need spline_order >= 1 and n_interp >= 2, got {spline_order}, {n_interp}"
+        )
+    name, sign = _CONVENTIONS[convention]
+    lam, data, labels, sig = _prepare(curves, np.asarray(control), runs, n_points, min_tail, x_min)
+    cv = _curves_from(lam, data, None)
+    tspan = (tau_bounds[0], tau_bounds[1])
+    cspan = (-20.0, 20.0)
+    bounds = (tspan, cspan)
+
+    def obj(t: float, c: float, cvs: _Curves = cv) -> float:
+        return collapse_objective(cvs, t, c, spline_order, n_interp)
+
+    tau0, c0 = _guess(cv, data)
+    starts_in = [(tau0 + dt, c0 * f) for dt in (-0.3, 0.0, 0.3) for f in (0.7, 1.0, 1.4)]
+    if start is not None:
+        starts_in.insert(0, (float(start[0]), sign * float(start[1])))
+    starts = []
+    best: tuple[np.ndarray, float] | None = None
+    for s0 in starts_in:
+        if not tspan[0] <= s0[0] <= tspan[1]:
+            continue
+        x, f = _minimise(obj, s0, bounds)
+        starts.append(
+            {"tau0": s0[0], "c0": s0[1], "tau": float(x[0]), "c": float(x[1]), "objective": f}
+        )
+        if best is None or f < best[1]:
+            best = (x, f)
+    if best is None:
+        raise InputError(f"no start inside tau_bounds {tau_bounds}")
+    (tau, c), fbest = (float(best[0][0]), float(best[0][1])), best[1]
+    quality = collapse_quality(cv, tau, c)
+    qx, _ = _minimise(lambda t, cc: collapse_quality(cv, t, cc), (tau, c), bounds)
+    X, _ = _rescale(cv, tau, c)
+    lo, hi = _overlap(X)
+
+    problems: list[str] = []
+    if fbest >= _PENALTY:
+        problems.append("no exponents give overlapping rescaled curves")
+    if hi - lo < min_overlap:
+        problems.append(f"common X range {hi - lo:.2f} decades < min_overlap={min_overlap}")
+    near = [
+        d
+        for d in starts
+        if d["objective"] <= fbest * 1.05 + 1e-15
+        and (abs(d["tau"] - tau) > 0.05 or abs(d["c"] - c) > 0.05 * max(1.0, abs(c)))
+    ]
+    if near:
+        problems.append(f"{len(near)} other starts reach an equally good collapse elsewhere")
+    good = bool(quality <= GOOD_QUALITY)
+    if not good:
+        problems.append(
+            f"normalised quality {quality:.2f} > {GOOD_QUALITY}: curves do not collapse"
+        )
+
+    reps_tau, reps_c = np.full(0, np.nan), np.full(0, np.nan)
+    if n_boot > 0:
+        rng = np.random.default_rng(seed)
+        w_all = bootstrap_weights(sig, n_boot, rng)
+        reps_tau, reps_c = np.full(n_boot, np.nan), np.full(n_boot, np.nan)
+        pos = [np.searchsorted(labels, d["labels"]) for d in data]
+        for b in range(n_boot):
+            cvb = _curves_from(lam, data, [w_all[b, p] for p in pos])
+            if any(lx.size < 3 for lx in cvb.logx):
+                continue
+            xb, fb = _minimise(lambda t, cc, cvs=cvb: obj(t, cc, cvs), (tau, c), bounds)
+            if fb < _PENALTY:
+                reps_tau[b], reps_c[b] = xb
+        n_ok = int(np.isfinite(reps_tau).sum())
+        if n_ok < 0.9 * n_boot:
+            problems.append(f"only {n_ok} of {n_boot} bootstrap fits succeeded")
+        if labels.size < 2 * len(np.unique(sig)):
+            problems.append("fewer than 2 runs per curve: bootstrap errors unreliable")
+    tau_err = float(np.nanstd(reps_tau, ddof=1)) if np.isfinite(reps_tau).sum() > 1 else np.nan
+    c_err = float(np.nanstd(reps_c, ddof=1)) if np.isfinite(reps_c).sum() > 1 else np.nan
+    if not np.isfinite(tau_err):
+        problems.append("no bootstrap errors")
+    reliable = good and not any(
+        p.startswith(("no exponents", "common X", "only", "fewer than 2 runs", "no bootstrap"))
+        for p in problems
+    )
+    out_curves = [
+        {"x": 10.0**lx, "p": 10.0**lp, "dlogp": dl}
+        for lx, lp, dl in zip(cv.logx, cv.logp, cv.dlogp, strict=True)
+    ]
+    return CollapseResult(
+        convention=convention,
+        exponent_name=name,
+        control=lam,
+        tau=tau,
+        tau_err=tau_err,
+        c=c,
+        c_err=c_err,
+        exponent=sign * c,
+        exponent_err=c_err,
+        objective=fbest,
+        quality=quality,
+        quality_fit=(float(qx[0]), float(sign * qx[1])),
+        good=good,
+        overlap=(lo, hi),
+        starts=starts,
+        curves=out_curves,
+        reliable=reliable,
+        problems=problems,
+        replicates={"tau": reps_tau, "c": reps_c},
+    )

@@ -1,0 +1,497 @@
+"""Moment analysis of finite-size scaling: D and tau_s from sizes, z and tau_t from durations.
+
+Method (paper, Methods, "Moments analysis technique", Eqs. 8-9): if
+``P(s, L) = s**-tau F(s / L**D)`` then ``<s^q>_L ~ L**sigma(q)`` with
+``sigma(q) = D (q + 1 - tau)`` for ``q > tau - 1``. The slopes ``sigma(q)`` of
+``log <s^q>_L`` against ``log L`` are measured on a grid of ``q``; a straight
+line ``sigma(q) = A q + B`` over a range of ``q`` above ``tau - 1`` gives
+``D = A`` and ``tau = 1 - B / A``. The same for durations gives ``z`` and
+``tau_t``.
+
+Uncertainties come from a bootstrap over runs, stratified by system size
+(every replicate keeps each size's number of runs). Per run the sums of
+``s**q`` for every ``q`` are computed once, so a replicate costs
+``O(runs x q)``, not a pass over the avalanches.
+
+Diagnostics: the ``sigma(q)`` table with errors, residuals of the line, a
+multiscaling flag (the slope over the upper half of the ``q`` range differs
+from the lower half by more than three bootstrap standard deviations and by
+more than 5 %), the sensitivity of the exponents to the ``q`` range and to
+dropping the smallest size, and a ``scale_free`` verdict (``D > 0`` and
+``tau > 1`` each by three standard deviations, linear ``sigma(q)``). A pure
+exponential distribution gives ``D = 0`` (fixed scale) or ``tau = 1`` (a scale
+growing with ``L``): neither is reported as scale-free.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from cascadesweep.analysis.distributions import _as_samples, bootstrap_weights, run_sums
+from cascadesweep.errors import AnalysisError, InputError
+
+__all__ = ["DEFAULT_Q", "MomentScalingResult", "fit_moment_scaling", "moment_analysis"]
+
+DEFAULT_Q = np.round(np.arange(0.0, 6.0001, 0.1), 10)
+_MARGIN = 1.0  # auto q range starts this far above tau - 1 (corrections ~ s_c**-margin)
+_MARGIN_MIN = 0.5  # ... or this far, when the well-sampled orders are few
+_WIDTH = 2.5  # and spans this much q, capped where moments rest on < _MIN_NEFF avalanches
+_Z_FLAG = 3.0
+_MIN_NEFF = 30  # effective avalanches behind the top moment: bias of log <s^q> ~ 1/(2 n_eff)
+_MIN_EFFECT = 0.05  # smallest D or tau - 1 called scale-free, besides 3 standard deviations
+
+
+@dataclass
+class MomentScalingResult:
+    """Result of :func:`fit_moment_scaling`.
+
+    Attributes
+    ----------
+    quantity
+        ``"size"`` (exponents ``D``, ``tau_s``) or ``"duration"`` (``z``, ``tau_t``).
+    L, n_avalanches, n_runs
+        The sizes used and, per size, the avalanche and run counts.
+    q, log_moments
+        The grid of orders and ``log <s^q>_L``, shape ``(len(L), len(q))``.
+    sigma, sigma_err
+        Slopes of ``log <s^q>_L`` against ``log L`` and their bootstrap errors.
+    q_range
+        The ``(q_min, q_max)`` of the linear fit.
+    slope, slope_err, tau, tau_err, intercept, intercept_err
+        ``sigma(q) = slope q + intercept``; ``slope`` is ``D`` (or ``z``),
+        ``tau = 1 - intercept / slope``. Errors: bootstrap standard deviations.
+    residuals
+        ``sigma - (slope q + intercept)`` for the ``q`` in the fit range.
+    linearity_z, multiscaling
+        z-score of the slope change between the halves of the q range, and
+        the flag that ``sigma(q)`` is not linear.
+    scale_free
+        True when the data show finite-size scaling with a power-law regime.
+    sensitivity
+        Exponents refitted on other q ranges and without the smallest size.
+    reliable, problems
+        False with the reasons when the numbers should not be trusted.
+    replicates
+        Bootstrap replicates: ``slope``, ``tau``, ``sigma`` arrays.
+    n_eff
+        Per size, ``(sum s^q)**2 / sum s^(2q)`` at the top ``q`` of the fit:
+        how many avalanches carry that moment (bias of its log ~ ``1/(2 n_eff)``).
+    """
+
+    quantity: str
+    L: np.ndarray
+    n_avalanches: np.ndarray
+    n_runs: np.ndarray
+    q: np.ndarray
+    log_moments: np.ndarray
+    sigma: np.ndarray
+    sigma_err: np.ndarray
+    q_range: tuple[float, float]
+    slope: float
+    slope_err: float
+    tau: float
+    tau_err: float
+    intercept: float
+    intercept_err: float
+    residuals: np.ndarray
+    linearity_z: float
+    multiscaling: bool
+    scale_free: bool
+    sensitivity: list[dict[str, Any]] = field(default_factory=list)
+    reliable: bool = True
+    problems: list[str] = field(default_factory=list)
+    replicates: dict[str, np.ndarray] = field(default_factory=dict)
+    n_eff: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def names(self) -> tuple[str, str]:
+        """Names of (slope, tau): ``("D", "tau_s")`` or ``("z", "tau_t")``."""
+        return ("D", "tau_s") if self.quantity == "size" else ("z", "tau_t")
+
+    def summary(self) -> dict[str, Any]:
+        """Flat dict of the exponents, errors and flags (for tables and MLflow)."""
+        a, t = self.names
+        return {
+            a: self.slope,
+            f"{a}_err": self.slope_err,
+            t: self.tau,
+            f"{t}_err": self.tau_err,
+            f"{self.quantity}_q_min": self.q_range[0],
+            f"{self.quantity}_q_max": self.q_range[1],
+            f"{self.quantity}_linearity_z": self.linearity_z,
+            f"{self.quantity}_multiscaling": self.multiscaling,
+            f"{self.quantity}_scale_free": self.scale_free,
+            f"{self.quantity}_reliable": self.reliable,
+            f"{self.quantity}_problems": "; ".join(self.problems),
+        }
+
+    def sigma_table(self) -> dict[str, np.ndarray]:
+        """The ``sigma(q)`` table: ``q``, ``sigma``, ``sigma_err``, ``fit``, ``in_range``."""
+        in_range = (self.q >= self.q_range[0] - 1e-9) & (self.q <= self.q_range[1] + 1e-9)
+        return {
+            "q": self.q,
+            "sigma": self.sigma,
+            "sigma_err": self.sigma_err,
+            "fit": self.slope * self.q + self.intercept,
+            "in_range": in_range,
+        }
+
+
+def _ols_slope(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares slope of ``y`` (last axis... rows along axis -2) against ``x``."""
+    xc = x - x.mean()
+    return np.tensordot(xc, y - y.mean(axis=-2, keepdims=True), axes=([0], [-2])) / (xc @ xc)
+
+
+def _line(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OLS ``sigma = A q + B`` along the last axis; returns (A, B)."""
+    qc = q - q.mean()
+    a = (sigma - sigma.mean(axis=-1, keepdims=True)) @ qc / (qc @ qc)
+    b = sigma.mean(axis=-1) - a * q.mean()
+    return a, b
+
+
+def _std(x: np.ndarray) -> float:
+    good = x[np.isfinite(x)]
+    return float(np.std(good, ddof=1)) if good.size > 1 else float("nan")
+
+
+@dataclass
+class _Core:
+    """Everything that depends only on the data and the weights, not on the q range."""
+
+    q: np.ndarray
+    logL: np.ndarray
+    log_m: np.ndarray  # (nL, Q)
+    sigma: np.ndarray  # (Q,)
+    sigma_reps: np.ndarray  # (B, Q)
+
+
+def _core(
+    sums: np.ndarray,
+    counts: np.ndarray,
+    run_L: np.ndarray,
+    Ls: np.ndarray,
+    weights: np.ndarray,
+    q: np.ndarray,
+) -> _Core:
+    n_boot = weights.shape[0]
+    log_m = np.empty((Ls.size, q.size))
+    log_m_reps = np.empty((n_boot, Ls.size, q.size))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for i, L in enumerate(Ls):
+            sel = run_L == L
+            s_l, n_l, w_l = sums[sel], counts[sel], weights[:, sel]
+            log_m[i] = np.log(s_l.sum(axis=0) / n_l.sum())
+            log_m_reps[:, i] = np.log((w_l @ s_l) / (w_l @ n_l)[:, None])
+    if not np.all(np.isfinite(log_m)):
+        raise AnalysisError(
+            f"moments overflow or vanish for q up to {q.max()}: use a smaller q grid"
+        )
+    logL = np.log(Ls)
+    sigma = _ols_slope(logL, log_m)
+    sigma_reps = _ols_slope(logL, np.moveaxis(log_m_reps, 0, 1).reshape(Ls.size, -1))
+    sigma_reps = sigma_reps.reshape(n_boot, q.size)
+    return _Core(q, logL, log_m, sigma, sigma_reps)
+
+
+def _fit_range(core: _Core, q_range: tuple[float, float]) -> dict[str, Any]:
+    q = core.q
+    mask = (q >= q_range[0] - 1e-9) & (q <= q_range[1] + 1e-9)
+    qs = q[mask]
+    a, b = _line(qs, core.sigma[mask])
+    a_r, b_r = _line(qs, core.sigma_reps[:, mask])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = 1.0 - b / a
+        tau_r = 1.0 - b_r / a_r
+    half = qs.size // 2
+    lin_z, delta, rel = float("nan"), float("nan"), float("nan")
+    if half >= 2:
+        lo, hi = slice(0, half + 1), slice(half, qs.size)
+        a_lo, _ = _line(qs[lo], core.sigma[mask][lo])
+        a_hi, _ = _line(qs[hi], core.sigma[mask][hi])
+        d_r = _line(qs[hi], core.sigma_reps[:, mask][:, hi])[0]
+        d_r = d_r - _line(qs[lo], core.sigma_reps[:, mask][:, lo])[0]
+        delta = float(a_hi - a_lo)
+        err = _std(d_r)
+        lin_z = delta / err if err > 0 else float("inf") if delta != 0 else 0.0
+        rel = abs(delta) / max(abs(float(a)), 1e-12)
+    return {
+        "mask": mask,
+        "slope": float(a),
+        "intercept": float(b),
+        "tau": float(tau),
+        "slope_reps": a_r,
+        "intercept_reps": b_r,
+        "tau_reps": tau_r,
+        "residuals": core.sigma[mask] - (a * qs + b),
+        "linearity_z": float(lin_z),
+        "multiscaling": bool(np.isfinite(lin_z) and abs(lin_z) > _Z_FLAG and rel > 0.05),
+        "n_q": int(mask.sum()),
+    }
+
+
+def _auto_range(core: _Core, q_floor: float, q_cap: float) -> tuple[float, float]:
+    q_max_grid = float(core.q.max())
+    lo = max(q_floor, 1.0)
+    hi = max(min(lo + _WIDTH, q_cap, q_max_grid), lo + 1.0)
+    for _ in range(6):
+        fit = _fit_range(core, (lo, hi))
+        tau = fit["tau"]
+        if not np.isfinite(tau) or fit["slope"] <= 0:
+            break
+        new_lo = max(q_floor, round(tau - 1.0 + _MARGIN, 1))
+        new_hi = min(new_lo + _WIDTH, q_cap, q_max_grid)
+        if new_hi - new_lo < 1.0:  # too few well-sampled orders: trade margin for width
+            new_lo = max(q_floor, round(tau - 1.0 + _MARGIN_MIN, 1))
+            new_hi = max(min(new_lo + _WIDTH, q_cap, q_max_grid), min(new_lo + 1.0, q_max_grid))
+        if abs(new_lo - lo) < 0.05:
+            break
+        lo, hi = new_lo, new_hi
+    return float(lo), float(hi)
+
+
+def fit_moment_scaling(
+    samples: np.ndarray,
+    L: np.ndarray,
+    runs: np.ndarray | None = None,
+    *,
+    q: Sequence[float] | np.ndarray | None = None,
+    q_range: tuple[float, float] | str = "auto",
+    n_boot: int = 200,
+    seed: int | None = 0,
+    weights: np.ndarray | None = None,
+    quantity: str = "size",
+    min_sizes: int = 3,
+    min_avalanches: int = 10,
+    sensitivity: bool = True,
+) -> MomentScalingResult:
+    """Finite-size scaling exponents from the moments of sizes (or durations) across ``L``.
+
+    Parameters
+    ----------
+    samples
+        Avalanche sizes (or durations), one per avalanche, ``> 0``.
+    L
+        System size of each avalanche's run (same length).
+    runs
+        Run label of each avalanche; runs are the bootstrap units. None:
+        every avalanche is its own run (only for independent samples).
+    q
+        Grid of orders (default 0 to 6 in steps of 0.1).
+    q_range
+        ``(q_min, q_max)`` of the linear fit of ``sigma(q)``, or ``"auto"``:
+        iterate ``q_min = tau - 1 + 1``, ``q_max = q_min + 2.5`` from a first fit
+        on ``[1, 3.5]``, with ``q_max`` capped at the largest order whose
+        moment rests on at least 30 effective avalanches at every size (if
+        that leaves less than a unit of ``q``, ``q_min = tau - 1 + 0.5``).
+    n_boot
+        Bootstrap replicates (ignored when ``weights`` is given).
+    seed
+        Seed of the bootstrap.
+    weights
+        Precomputed bootstrap weights ``(B, R)`` over the sorted unique run
+        labels (share them between size, duration and ``<s>(t)`` fits so their
+        errors are jointly resampled).
+    quantity
+        ``"size"`` or ``"duration"``: only names the exponents.
+    min_sizes
+        Fewest distinct ``L`` allowed.
+    min_avalanches
+        Fewest avalanches per size before the result is marked unreliable.
+    sensitivity
+        Also refit on shifted q ranges and without the smallest size.
+
+    Returns
+    -------
+    MomentScalingResult
+
+    Raises
+    ------
+    InputError
+        Mismatched arrays, bad ``q`` or ``q_range``, unknown ``quantity``.
+    AnalysisError
+        Fewer than ``min_sizes`` system sizes, or an empty sample.
+    """
+    if quantity not in ("size", "duration"):
+        raise InputError(f"quantity must be 'size' or 'duration', got {quantity!r}")
+    s = _as_samples(samples)
+    Lv = np.asarray(L, dtype=np.float64).ravel()
+    if Lv.shape != s.shape:
+        raise InputError(f"L has {Lv.size} entries for {s.size} samples")
+    if s.size == 0:
+        raise AnalysisError(f"no avalanches for the {quantity} moment analysis")
+    if np.any(~np.isfinite(Lv) | (Lv <= 0)):
+        raise InputError(f"L must be finite and > 0, found {np.unique(Lv[Lv <= 0])[:3].tolist()}")
+    qs = DEFAULT_Q if q is None else np.unique(np.asarray(q, dtype=np.float64))
+    if qs.size < 3 or np.any(~np.isfinite(qs)):
+        raise InputError(f"q grid needs at least 3 finite orders, got {np.asarray(q).tolist()}")
+    Ls = np.unique(Lv)
+    if Ls.size < min_sizes:
+        raise AnalysisError(
+            f"moment analysis needs at least {min_sizes} system sizes, got {Ls.size}: {Ls.tolist()}"
+        )
+    run_labels = np.arange(s.size) if runs is None else np.asarray(runs).ravel()
+    if run_labels.shape != s.shape:
+        raise InputError(f"runs has {run_labels.size} labels for {s.size} samples")
+    sums, counts, labels = run_sums(s, run_labels, qs)
+    # the size of each run (a run must not span sizes)
+    uniq_runs, run_idx = np.unique(run_labels, return_inverse=True)
+    run_L = np.full(uniq_runs.size, np.nan)
+    run_L[run_idx] = Lv
+    if np.any(np.bincount(run_idx, weights=(Lv != run_L[run_idx]).astype(float)) > 0):
+        raise InputError("a run label appears with more than one L")
+    problems: list[str] = []
+    n_av = np.array([int(counts[run_L == x].sum()) for x in Ls])
+    n_runs = np.array([int((run_L == x).sum()) for x in Ls])
+    if np.any(n_av < min_avalanches):
+        problems.append(f"fewer than {min_avalanches} avalanches at L={Ls[n_av < min_avalanches]}")
+    if np.any(n_runs < 2):
+        problems.append(f"a single run at L={Ls[n_runs < 2].tolist()}: no bootstrap error")
+    rng = np.random.default_rng(seed)
+    if weights is None:
+        weights = bootstrap_weights(run_L, n_boot, rng)
+    elif weights.ndim != 2 or weights.shape[1] != labels.size:
+        raise InputError(f"weights must have shape (B, {labels.size}), got {weights.shape}")
+    core = _core(sums, counts, run_L, Ls, weights, qs)
+    # effective number of avalanches carrying each moment, per size: (sum s^q)^2 / sum s^2q
+    per_L, _, _ = run_sums(s, Lv, np.concatenate([qs, 2.0 * qs]))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        n_eff_table = per_L[:, : qs.size] ** 2 / per_L[:, qs.size :]
+    n_eff_min = np.where(np.isfinite(n_eff_table), n_eff_table, 0.0).min(axis=0)
+    ok = n_eff_min >= _MIN_NEFF
+    q_cap = float(qs[ok].max()) if ok.any() else float(qs.min())
+
+    if isinstance(q_range, str):
+        if q_range != "auto":
+            raise InputError(f"q_range must be (q_min, q_max) or 'auto', got {q_range!r}")
+        qr = _auto_range(core, float(qs.min()), q_cap)
+    else:
+        qr = (float(q_range[0]), float(q_range[1]))
+        if not qr[0] < qr[1]:
+            raise InputError(f"q_range must have q_min < q_max, got {qr}")
+    fit = _fit_range(core, qr)
+    if fit["n_q"] < 3:
+        raise InputError(f"q_range {qr} holds {fit['n_q']} grid orders; at least 3 needed")
+    j_top = int(np.flatnonzero(fit["mask"]).max())
+    q_top, n_eff = float(qs[j_top]), n_eff_table[:, j_top]
+    if np.any(~(n_eff >= _MIN_NEFF)):
+        problems.append(
+            f"<s^{q_top:g}> rests on fewer than {_MIN_NEFF} effective avalanches at "
+            f"L={Ls[~(n_eff >= _MIN_NEFF)].tolist()} (n_eff={np.round(np.nanmin(n_eff), 1)}): "
+            "too few events near the cut-off, moments biased"
+        )
+    slope, tau = fit["slope"], fit["tau"]
+    slope_err, tau_err = _std(fit["slope_reps"]), _std(fit["tau_reps"])
+    if not slope > 0:
+        problems.append(f"sigma(q) does not grow with q (slope {slope:.3g}): no size dependence")
+    elif np.isfinite(tau) and qr[0] < tau - 1.0 + 0.5 - 1e-9:
+        problems.append(
+            f"fit range starts at q={qr[0]:.2f}, close to tau-1={tau - 1:.2f}: corrections large"
+        )
+    if qr[1] - qr[0] < 1.0 - 1e-9:
+        problems.append(f"q range {qr} narrower than 1")
+    if fit["multiscaling"]:
+        problems.append(
+            f"sigma(q) is not linear (slope change z={fit['linearity_z']:.1f}): multiscaling"
+        )
+
+    sens: list[dict[str, Any]] = []
+    if sensitivity:
+        q_lo, q_hi = float(qs.min()), float(qs.max())
+        for dlo, dhi in ((-0.5, 0.0), (0.5, 0.0), (0.0, -1.0), (0.0, 1.0)):
+            alt = (max(q_lo, qr[0] + dlo), min(q_hi, qr[1] + dhi))
+            if alt == qr or alt[1] - alt[0] < 0.5:
+                continue
+            f2 = _fit_range(core, alt)
+            sens.append(
+                {"q_range": alt, "drop_smallest_L": False, "slope": f2["slope"], "tau": f2["tau"]}
+            )
+        if Ls.size > min_sizes:
+            keep = run_L != Ls[0]
+            core2 = _core(sums[keep], counts[keep], run_L[keep], Ls[1:], weights[:, keep], qs)
+            f2 = _fit_range(core2, qr)
+            sens.append(
+                {"q_range": qr, "drop_smallest_L": True, "slope": f2["slope"], "tau": f2["tau"]}
+            )
+        if sens and np.isfinite(slope_err) and np.isfinite(tau_err):
+            d_slope = max(abs(d["slope"] - slope) for d in sens)
+            d_tau = max(abs(d["tau"] - tau) for d in sens)
+            if d_slope > 3 * max(slope_err, 1e-12) or d_tau > 3 * max(tau_err, 1e-12):
+                problems.append(
+                    f"exponents move by up to {d_slope:.3g} (slope) / {d_tau:.3g} (tau) with the q "
+                    "range or the smallest L: systematic errors exceed the statistical ones"
+                )
+
+    finite = np.isfinite([slope, tau, slope_err, tau_err])
+    if not np.all(finite):
+        problems.append("non-finite exponent or error")
+    scale_free = bool(
+        np.all(finite)
+        and slope > max(_Z_FLAG * slope_err, _MIN_EFFECT)
+        and tau - 1.0 > max(_Z_FLAG * tau_err, _MIN_EFFECT)
+        and not fit["multiscaling"]
+    )
+    reliable = not any(
+        p.startswith(("sigma(q)", "a single run", "fewer than", "non-finite", "q range", "<s^"))
+        for p in problems
+    )
+    return MomentScalingResult(
+        quantity=quantity,
+        L=Ls,
+        n_avalanches=n_av,
+        n_runs=n_runs,
+        q=qs,
+        log_moments=core.log_m,
+        sigma=core.sigma,
+        sigma_err=np.array([_std(core.sigma_reps[:, j]) for j in range(qs.size)]),
+        q_range=qr,
+        slope=slope,
+        slope_err=slope_err,
+        tau=tau,
+        tau_err=tau_err,
+        intercept=fit["intercept"],
+        intercept_err=_std(fit["intercept_reps"]),
+        residuals=fit["residuals"],
+        linearity_z=fit["linearity_z"],
+        multiscaling=fit["multiscaling"],
+        scale_free=scale_free,
+        sensitivity=sens,
+        reliable=reliable,
+        problems=problems,
+        replicates={
+            "slope": fit["slope_reps"],
+            "tau": fit["tau_reps"],
+            "sigma": core.sigma_reps,
+        },
+        n_eff=n_eff,
+    )
+
+
+def moment_analysis(
+    ds: xr.Dataset,
+    variable: str = "size",
+    control: str = "L",
+    run: str = "run_key",
+    **kwargs: Any,
+) -> MomentScalingResult:
+    """:func:`fit_moment_scaling` on a concatenated catalogue (one cell: one eta, threshold).
+
+    ``variable`` is ``"size"`` or ``"duration"``; ``control`` and ``run`` name
+    the per-avalanche coordinates holding the system size and the run label.
+    """
+    missing = [n for n in (variable, control, run) if n not in ds.variables]
+    if missing:
+        raise InputError(f"catalogue lacks per-avalanche variables {missing}")
+    return fit_moment_scaling(
+        ds[variable].values,
+        ds[control].values,
+        ds[run].values,
+        quantity=variable,
+        **kwargs,
+    )

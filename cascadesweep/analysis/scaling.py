@@ -1,0 +1,306 @@
+"""Average size at fixed duration, ``<s>(t) ~ t**m``, and the scaling relations.
+
+If ``P(s) ~ s**-tau_s`` and ``P(t) ~ t**-tau_t`` with ``s ~ t**m`` for the
+avalanches below the cut-offs, then ``m = (tau_t - 1) / (tau_s - 1)``
+(paper Eq. for ``bar s_t``), and the cut-offs ``s_c ~ L**D``, ``t_c ~ L**z``
+give ``m = D / z``. :func:`fit_average_size` measures ``m``;
+:func:`check_scaling_relations` compares it with both predictions as z-scores.
+
+Errors are bootstrap standard deviations over runs. When the moment analyses
+and the ``<s>(t)`` fit share their bootstrap weights (pass the same
+``weights``), the z-scores use the replicate-wise differences, which keeps
+the correlations between the estimates (they come from the same avalanches);
+otherwise errors are combined in quadrature.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cascadesweep.analysis.distributions import _as_runs, _as_samples, bootstrap_weights
+from cascadesweep.analysis.moments import MomentScalingResult
+from cascadesweep.errors import AnalysisError, InputError
+
+__all__ = [
+    "AverageSizeResult",
+    "ScalingRelations",
+    "check_scaling_relations",
+    "fit_average_size",
+]
+
+
+@dataclass
+class AverageSizeResult:
+    """Result of :func:`fit_average_size`.
+
+    Attributes
+    ----------
+    t, s_mean, s_err, count
+        Per duration bin: mean duration, mean size, its standard error, avalanches.
+    used
+        Bins inside the fit range.
+    t_range
+        ``(t_min, t_max)`` of the fit.
+    m, m_err, amplitude
+        ``<s>(t) = amplitude * t**m`` and the bootstrap error of ``m``.
+    reliable, problems
+        False with the reasons when ``m`` should not be trusted.
+    replicates
+        Bootstrap replicates of ``m``.
+    """
+
+    t: np.ndarray
+    s_mean: np.ndarray
+    s_err: np.ndarray
+    count: np.ndarray
+    used: np.ndarray
+    t_range: tuple[float, float]
+    m: float
+    m_err: float
+    amplitude: float
+    reliable: bool = True
+    problems: list[str] = field(default_factory=list)
+    replicates: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _bin_edges(t_max: float, bins_per_decade: int) -> np.ndarray:
+    edges = np.unique(
+        np.floor(
+            np.geomspace(
+                1.0, t_max + 1.0, 2 + int(np.ceil(bins_per_decade * np.log10(t_max + 1.0)))
+            )
+        )
+        + 0.5
+    )
+    return np.concatenate([[0.5], edges[edges > 0.5]])
+
+
+def _wls(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    sw = w.sum()
+    xm, ym = (w * x).sum() / sw, (w * y).sum() / sw
+    slope = (w * (x - xm) * (y - ym)).sum() / (w * (x - xm) ** 2).sum()
+    return float(slope), float(ym - slope * xm)
+
+
+def fit_average_size(
+    size: np.ndarray,
+    duration: np.ndarray,
+    runs: np.ndarray | None = None,
+    *,
+    t_min: float = 2.0,
+    t_max: float | None = None,
+    bins_per_decade: int = 10,
+    min_count: int = 20,
+    n_boot: int = 200,
+    seed: int | None = 0,
+    weights: np.ndarray | None = None,
+) -> AverageSizeResult:
+    """Fit ``<s>(t) ~ t**m`` over log-binned durations, with a bootstrap error over runs.
+
+    Parameters
+    ----------
+    size, duration
+        Per avalanche (same length).
+    runs
+        Run label per avalanche (None: avalanches independent).
+    t_min, t_max
+        Fit range in duration. ``t_max`` None: the last bin holding at least
+        ``min_count`` avalanches.
+    bins_per_decade
+        Log bins of duration (small durations get one bin each).
+    min_count
+        Fewest avalanches in a bin used in the fit.
+    n_boot, seed, weights
+        Bootstrap replicates and seed, or precomputed weights ``(B, R)`` over
+        the sorted unique run labels (shared with the moment analyses).
+
+    Notes
+    -----
+    The fit is a weighted least-squares line through ``log <s>`` against
+    ``log <t>`` per bin, weighted by the inverse variance of ``log <s>``; the
+    error is the bootstrap standard deviation of the slope.
+    """
+    s = _as_samples(size, "size")
+    t = _as_samples(duration, "duration")
+    if s.shape != t.shape:
+        raise InputError(f"size has {s.size} entries, duration {t.size}")
+    if s.size == 0:
+        raise AnalysisError("no avalanches for <s>(t)")
+    if not t_min >= 1 or (t_max is not None and not t_max > t_min):
+        raise InputError(f"need 1 <= t_min < t_max, got t_min={t_min}, t_max={t_max}")
+    idx, labels = _as_runs(runs, s.size)
+    edges = _bin_edges(float(t.max()), bins_per_decade)
+    b = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, edges.size - 2)
+    n_runs, n_bins = labels.size, edges.size - 1
+    key = idx * n_bins + b
+
+    def per_run(v: np.ndarray | None) -> np.ndarray:
+        out = np.bincount(key, weights=v, minlength=n_runs * n_bins)
+        return out.reshape(n_runs, n_bins).astype(np.float64)
+
+    cnt, ssum, s2sum, tsum = per_run(None), per_run(s), per_run(s * s), per_run(t)
+    total = cnt.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_mean = ssum.sum(axis=0) / total
+        t_mean = tsum.sum(axis=0) / total
+        var = s2sum.sum(axis=0) / total - s_mean**2
+        s_err = np.sqrt(np.maximum(var, 0.0) / total)
+    filled = total >= min_count
+    problems: list[str] = []
+    if t_max is None:
+        t_hi = float(t_mean[filled].max()) if filled.any() else float(t_min)
+    else:
+        t_hi = float(t_max)
+    used = filled & (t_mean >= t_min) & (t_mean <= t_hi)
+    if used.sum() < 3:
+        raise AnalysisError(
+            f"<s>(t) fit needs at least 3 duration bins with >= {min_count} avalanches in "
+            f"[{t_min}, {t_hi}], got {int(used.sum())}"
+        )
+    if t_hi / t_min < 10:
+        problems.append(f"fit range t in [{t_min:g}, {t_hi:g}] spans less than a decade")
+    rel = np.where(s_err > 0, s_err / s_mean, np.nan)
+    w_fit = np.where(np.isfinite(rel) & (rel > 0), 1.0 / np.maximum(rel, 1e-12) ** 2, 0.0)
+    if not (w_fit[used] > 0).any():
+        w_fit = used.astype(float)  # no spread within bins (deterministic s(t)): plain OLS
+    else:
+        w_fit = np.where(w_fit > 0, w_fit, np.max(w_fit[used]))
+    x, y = np.log(t_mean[used]), np.log(s_mean[used])
+    m, logA = _wls(x, y, w_fit[used])
+
+    if weights is None:
+        run_strata = np.zeros(n_runs, np.int64)
+        weights = bootstrap_weights(run_strata, n_boot, np.random.default_rng(seed))
+    elif weights.ndim != 2 or weights.shape[1] != n_runs:
+        raise InputError(f"weights must have shape (B, {n_runs}), got {weights.shape}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cb = weights @ cnt[:, used]
+        sb = (weights @ ssum[:, used]) / cb
+        tb = (weights @ tsum[:, used]) / cb
+    reps = np.full(weights.shape[0], np.nan)
+    for k in range(weights.shape[0]):
+        ok = (cb[k] > 0) & (sb[k] > 0)
+        if ok.sum() >= 3:
+            reps[k] = _wls(np.log(tb[k][ok]), np.log(sb[k][ok]), w_fit[used][ok])[0]
+    good = np.isfinite(reps)
+    m_err = float(np.std(reps[good], ddof=1)) if good.sum() > 1 else float("nan")
+    if not np.isfinite(m_err) or n_runs < 2:
+        problems.append("no bootstrap error (fewer than 2 runs)")
+    reliable = not any(p.startswith("no bootstrap") for p in problems)
+    return AverageSizeResult(
+        t=t_mean,
+        s_mean=s_mean,
+        s_err=s_err,
+        count=total,
+        used=used,
+        t_range=(float(t_min), t_hi),
+        m=m,
+        m_err=m_err,
+        amplitude=float(np.exp(logA)),
+        reliable=reliable,
+        problems=problems,
+        replicates=reps,
+    )
+
+
+@dataclass
+class ScalingRelations:
+    """Consistency of ``m`` with ``(tau_t - 1)/(tau_s - 1)`` and with ``D/z``.
+
+    Attributes
+    ----------
+    m, m_err
+        The measured exponent of ``<s>(t)``.
+    m_tau, m_tau_err, z_tau
+        ``(tau_t - 1) / (tau_s - 1)``, its error, and the z-score of ``m - m_tau``.
+    m_Dz, m_Dz_err, z_Dz
+        ``D / z``, its error, and the z-score of ``m - m_Dz``.
+    paired
+        True when the z-scores come from jointly resampled replicates.
+    consistent
+        Both ``|z| <= 3``.
+    """
+
+    m: float
+    m_err: float
+    m_tau: float
+    m_tau_err: float
+    z_tau: float
+    m_Dz: float
+    m_Dz_err: float
+    z_Dz: float
+    paired: bool
+    consistent: bool
+
+    def summary(self) -> dict[str, Any]:
+        """Flat dict for tables and MLflow."""
+        return {
+            "m": self.m,
+            "m_err": self.m_err,
+            "m_tau": self.m_tau,
+            "m_tau_err": self.m_tau_err,
+            "z_m_tau": self.z_tau,
+            "m_Dz": self.m_Dz,
+            "m_Dz_err": self.m_Dz_err,
+            "z_m_Dz": self.z_Dz,
+            "relations_consistent": self.consistent,
+        }
+
+
+def _sd(x: np.ndarray) -> float:
+    g = x[np.isfinite(x)]
+    return float(np.std(g, ddof=1)) if g.size > 1 else float("nan")
+
+
+def check_scaling_relations(
+    sizes: MomentScalingResult,
+    durations: MomentScalingResult,
+    average: AverageSizeResult,
+    paired: bool = False,
+) -> ScalingRelations:
+    """Compare ``m`` with ``(tau_t - 1)/(tau_s - 1)`` and ``D/z`` as z-scores.
+
+    Parameters
+    ----------
+    sizes, durations
+        Moment analyses of sizes (``D``, ``tau_s``) and durations (``z``, ``tau_t``).
+    average
+        The ``<s>(t)`` fit.
+    paired
+        The three fits used the same bootstrap draws (replicate ``b`` of each
+        resampled the same runs, e.g. ``weights`` and a column subset of it):
+        the z-scores then use replicate-wise differences.
+    """
+    if sizes.quantity != "size" or durations.quantity != "duration":
+        raise InputError(
+            f"expected a size and a duration analysis, got {sizes.quantity!r}, "
+            f"{durations.quantity!r}"
+        )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m_tau = (durations.tau - 1.0) / (sizes.tau - 1.0)
+        m_dz = sizes.slope / durations.slope
+        rep_tau = (durations.replicates["tau"] - 1.0) / (sizes.replicates["tau"] - 1.0)
+        rep_dz = sizes.replicates["slope"] / durations.replicates["slope"]
+    paired = bool(paired and rep_tau.shape == average.replicates.shape)
+    m = average.m
+    if paired:
+        z_tau = (m - m_tau) / _sd(average.replicates - rep_tau)
+        z_dz = (m - m_dz) / _sd(average.replicates - rep_dz)
+    else:
+        z_tau = (m - m_tau) / float(np.hypot(average.m_err, _sd(rep_tau)))
+        z_dz = (m - m_dz) / float(np.hypot(average.m_err, _sd(rep_dz)))
+    return ScalingRelations(
+        m=m,
+        m_err=average.m_err,
+        m_tau=float(m_tau),
+        m_tau_err=_sd(rep_tau),
+        z_tau=float(z_tau),
+        m_Dz=float(m_dz),
+        m_Dz_err=_sd(rep_dz),
+        z_Dz=float(z_dz),
+        paired=bool(paired),
+        consistent=bool(abs(z_tau) <= 3 and abs(z_dz) <= 3),
+    )

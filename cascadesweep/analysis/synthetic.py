@@ -1,0 +1,305 @@
+"""Synthetic avalanche catalogues with known exponents, for validation and benchmarks.
+
+Each generator returns a :class:`SyntheticSample`: flat NumPy arrays (one entry
+per avalanche) of ``size``, ``duration``, the control ``L`` and a ``run`` label,
+plus the exponents the sample was built with. :func:`to_catalogues` turns one
+into per-run catalogues of the schema in :mod:`cascadesweep.catalogue`.
+
+Laws
+----
+Truncated power law (:func:`truncated_power_law`): the continuous size
+``x = max(1, min(P, s_c E))`` (``P`` Pareto with ``P(P > x) = x**(1 - tau_s)``,
+``E`` standard exponential, ``s_c = a * L**D``) has the ccdf
+``P(X >= x) = x**(1 - tau_s) * exp(-x / s_c)`` for ``x >= 1``: exactly the
+finite-size scaling form ``x**(1-tau) F(x / L**D)`` with ``F(y) = exp(-y)``
+and an L-independent normalisation, so ``<x^q> ~ L**(D (q + 1 - tau_s))`` up
+to corrections ``~ s_c**-(q+1-tau_s)``. Sizes are ``s = floor(x)``, so
+``P(S >= k) = k**(1 - tau_s) exp(-k / s_c)`` holds exactly at every integer
+``k >= 1`` (an exact collapse). The duration partner is ``t = rint(x**(1/m))``
+with ``m = D / z`` (rounding, unlike truncation, biases moments only at second
+order in ``1/t_c``, which matters as ``t_c`` is small): then ``t_c ~ L**z``,
+``tau_t = 1 + m (tau_s - 1)`` and ``<s>(t) ~ t**m``.
+
+Critical branching process (:func:`branching_process`): Galton-Watson with
+Poisson(``p``) offspring, ``1 - p = c L**(-D/2)``; size = total progeny,
+duration = number of generations. Mean field: ``tau_s = 3/2``, ``tau_t = 2``,
+``m = 2``, ``s_c ~ (1-p)**-2 ~ L**D`` and ``t_c ~ (1-p)**-1 ~ L**(D/2)``.
+
+Exponential null (:func:`exponential_null`): geometric sizes with a scale
+``a * L**D`` (``D = 0``: no size dependence); no power-law regime.
+
+Multiscaling (:func:`multiscaling_cascade`): a binomial multiplicative
+cascade with ``log2 L`` levels, ``sigma(q) = log2((a**q + b**q) / 2)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from cascadesweep.errors import InputError
+
+__all__ = [
+    "SyntheticSample",
+    "branching_process",
+    "exponential_null",
+    "multiscaling_cascade",
+    "to_catalogues",
+    "truncated_power_law",
+]
+
+
+@dataclass(frozen=True)
+class SyntheticSample:
+    """A synthetic catalogue as flat arrays, with the exponents it was built with.
+
+    Attributes
+    ----------
+    size, duration
+        int64, one per avalanche (``1 <= duration <= size``).
+    L
+        Control (system size) of each avalanche's run.
+    run
+        int64 run label, unique across the whole sample.
+    truth
+        Exponents of the generating law (``tau_s``, ``D``, ``tau_t``, ``z``, ``m``
+        where defined).
+    """
+
+    size: np.ndarray
+    duration: np.ndarray
+    L: np.ndarray
+    run: np.ndarray
+    truth: dict[str, float] = field(default_factory=dict)
+
+
+def _check_grid(L_values: Sequence[float], n_runs: int, n_per_run: int) -> np.ndarray:
+    Ls = np.asarray(L_values, dtype=np.float64)
+    problems = []
+    if Ls.size == 0 or np.any(Ls <= 0):
+        problems.append(f"L_values must be non-empty and > 0, got {Ls.tolist()}")
+    if n_runs < 1:
+        problems.append(f"n_runs must be >= 1, got {n_runs}")
+    if n_per_run < 1:
+        problems.append(f"n_per_run must be >= 1, got {n_per_run}")
+    if problems:
+        raise InputError("; ".join(problems))
+    return Ls
+
+
+def _assemble(
+    parts: list[tuple[np.ndarray, np.ndarray]], Ls: np.ndarray, n_runs: int, n_per_run: int
+) -> tuple[np.ndarray, ...]:
+    size = np.concatenate([p[0] for p in parts]).astype(np.int64)
+    duration = np.concatenate([p[1] for p in parts]).astype(np.int64)
+    L = np.repeat(Ls, n_runs * n_per_run)
+    run = np.repeat(np.arange(Ls.size * n_runs, dtype=np.int64), n_per_run)
+    return size, duration, L, run
+
+
+def _power_law_cont(
+    rng: np.random.Generator, n: int, tau: float, s_c: float | np.ndarray
+) -> np.ndarray:
+    pareto = rng.random(n) ** (-1.0 / (tau - 1.0))
+    cut = s_c * rng.standard_exponential(n)
+    return np.maximum(1.0, np.minimum(pareto, cut))
+
+
+def truncated_power_law(
+    L_values: Sequence[float],
+    tau_s: float = 1.5,
+    D: float = 2.0,
+    z: float | None = 1.0,
+    n_runs: int = 10,
+    n_per_run: int = 1000,
+    amplitude: float = 1.0,
+    seed: int | None = 0,
+) -> SyntheticSample:
+    """Truncated power law with ``s_c = amplitude * L**D`` and a duration partner.
+
+    Parameters
+    ----------
+    L_values
+        System sizes.
+    tau_s
+        Size exponent, ``> 1``.
+    D
+        Cut-off exponent, ``s_c ~ L**D``.
+    z
+        Duration cut-off exponent (``0 < z <= D``); None: ``duration = 1``.
+    n_runs, n_per_run
+        Runs per size and avalanches per run.
+    amplitude
+        Prefactor of ``s_c``.
+    seed
+        Random seed.
+    """
+    Ls = _check_grid(L_values, n_runs, n_per_run)
+    problems = []
+    if not tau_s > 1.0:
+        problems.append(f"tau_s must be > 1, got {tau_s}")
+    if not D > 0:
+        problems.append(f"D must be > 0, got {D}")
+    if z is not None and not 0 < z <= D:
+        problems.append(f"z must lie in (0, D={D}], got {z}")
+    if problems:
+        raise InputError("; ".join(problems))
+    rng = np.random.default_rng(seed)
+    parts = []
+    for L in Ls:
+        s_cont = _power_law_cont(rng, n_runs * n_per_run, tau_s, amplitude * L**D)
+        size = np.floor(s_cont)
+        if z is None:
+            dur = np.ones_like(size)
+        else:
+            dur = np.clip(np.rint(s_cont ** (z / D)), 1, size)
+        parts.append((size, dur))
+    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+    truth = {"tau_s": tau_s, "D": D}
+    if z is not None:
+        truth.update(z=z, m=D / z, tau_t=1.0 + (D / z) * (tau_s - 1.0))
+    return SyntheticSample(size, duration, L, run, truth)
+
+
+def branching_process(
+    L_values: Sequence[float],
+    D: float = 2.0,
+    n_runs: int = 10,
+    n_per_run: int = 1000,
+    c: float = 1.0,
+    seed: int | None = 0,
+) -> SyntheticSample:
+    """Near-critical Galton-Watson process (Poisson offspring, mean ``1 - c L**(-D/2)``).
+
+    Returns total progeny as ``size`` and the number of generations as
+    ``duration``. The mean-field exponents are in ``truth``.
+    """
+    Ls = _check_grid(L_values, n_runs, n_per_run)
+    if not D > 0 or not c > 0:
+        raise InputError(f"D and c must be > 0, got D={D}, c={c}")
+    rng = np.random.default_rng(seed)
+    parts = []
+    for L in Ls:
+        p = 1.0 - c * L ** (-D / 2.0)
+        if not 0 < p < 1:
+            raise InputError(f"offspring mean 1 - c L^(-D/2) = {p} outside (0, 1) at L={L}")
+        n = n_runs * n_per_run
+        size = np.ones(n, np.int64)
+        dur = np.ones(n, np.int64)
+        active = np.arange(n)
+        current = np.ones(n, np.int64)
+        while active.size:
+            nxt = rng.poisson(p * current)
+            alive = nxt > 0
+            active, current = active[alive], nxt[alive]
+            size[active] += current
+            dur[active] += 1
+        parts.append((size, dur))
+    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+    truth = {"tau_s": 1.5, "tau_t": 2.0, "m": 2.0, "D": D, "z": D / 2.0}
+    return SyntheticSample(size, duration, L, run, truth)
+
+
+def exponential_null(
+    L_values: Sequence[float],
+    scale: float = 20.0,
+    D: float = 0.0,
+    n_runs: int = 10,
+    n_per_run: int = 1000,
+    seed: int | None = 0,
+) -> SyntheticSample:
+    """Exponential (geometric) sizes with mean about ``scale * L**D``; durations ``~ size/3``.
+
+    The null model of the paper: uncorrelated turns give exponentially
+    distributed avalanches, whose scale may still grow with the system.
+    """
+    Ls = _check_grid(L_values, n_runs, n_per_run)
+    if not scale > 0:
+        raise InputError(f"scale must be > 0, got {scale}")
+    rng = np.random.default_rng(seed)
+    parts = []
+    for L in Ls:
+        mean = scale * L**D
+        size = rng.geometric(1.0 / (1.0 + mean), n_runs * n_per_run).astype(np.float64)
+        dur = np.clip(np.ceil(size / 3.0), 1, size)
+        parts.append((size, dur))
+    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+    return SyntheticSample(size, duration, L, run, {"D": D})
+
+
+def multiscaling_cascade(
+    L_values: Sequence[float],
+    a: float = 1.0,
+    b: float = 4.0,
+    n_runs: int = 10,
+    n_per_run: int = 1000,
+    seed: int | None = 0,
+) -> SyntheticSample:
+    """Sizes from a binomial multiplicative cascade: a multiscaling example.
+
+    ``s = max(1, rint(E * prod_{k=1..n} W_k))`` with ``n = round(log2 L)``
+    levels, ``W_k`` equal to ``a`` or ``b`` with probability 1/2 and ``E``
+    standard exponential. Then ``<s^q>_L ~ L**sigma(q)`` with the strictly
+    convex ``sigma(q) = log2((a**q + b**q) / 2)``: no single ``D`` describes
+    the moments. Durations are 1.
+    """
+    Ls = _check_grid(L_values, n_runs, n_per_run)
+    if not 0 < a < b:
+        raise InputError(f"need 0 < a < b, got a={a}, b={b}")
+    rng = np.random.default_rng(seed)
+    parts = []
+    for L in Ls:
+        n = n_runs * n_per_run
+        levels = max(1, round(float(np.log2(L))))
+        n_b = rng.binomial(levels, 0.5, n)
+        weight = a ** (levels - n_b) * b**n_b
+        s = np.maximum(1.0, np.rint(weight * rng.standard_exponential(n)))
+        parts.append((s, np.ones_like(s)))
+    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+    return SyntheticSample(size, duration, L, run, {"a": a, "b": b})
+
+
+def to_catalogues(
+    sample: SyntheticSample,
+    eta: float = 0.2,
+    threshold: float = 1.0,
+    extra_attrs: dict[str, object] | None = None,
+) -> list[xr.Dataset]:
+    """Split a synthetic sample into one schema-valid catalogue per run.
+
+    Each catalogue has one threshold (``threshold`` radians) and attrs ``L``,
+    ``eta``, ``seed`` (the run label), ``run_key`` (``"synthetic-<run>"``)
+    plus ``extra_attrs``.
+    """
+    from cascadesweep.catalogue import N_TURNING_BINS, build_catalogue
+
+    out = []
+    for r in np.unique(sample.run):
+        sel = sample.run == r
+        n = int(sel.sum())
+        rec = np.zeros((n, 5), np.int64)
+        rec[:, 0] = sample.size[sel]
+        rec[:, 1] = sample.duration[sel]
+        rec[:, 2] = np.cumsum(sample.duration[sel] + 1) - sample.duration[sel] - 1
+        rec[:, 3] = -1
+        rec[:, 4] = 1
+        attrs: dict[str, object] = {
+            "L": float(sample.L[sel][0]),
+            "eta": float(eta),
+            "seed": int(r),
+            "run_key": f"synthetic-{int(r)}",
+        }
+        attrs.update(extra_attrs or {})
+        out.append(
+            build_catalogue(
+                thresholds=np.array([threshold]),
+                records=[rec],
+                dropped=np.zeros(1, np.int64),
+                turning_hist=np.zeros(N_TURNING_BINS, np.int64),
+                attrs=attrs,
+            )
+        )
+    return out
