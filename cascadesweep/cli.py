@@ -183,7 +183,139 @@ def sweep_ui(
 
 # --- scaling analysis (issue 4) --------------------------------------------------------
 
+
+@app.command("aggregate")
+def scaling_aggregate(
+    file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
+    collapse_boot: int = typer.Option(
+        50, "--collapse-boot", help="Bootstrap replicates of each collapse."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the bootstraps."),
+    tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
+    no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
+) -> None:
+    """Exponents per (eta, threshold rule) from a sweep's complete runs: table + MLflow."""
+    from cascadesweep.analysis.aggregate import run_aggregate
+    from cascadesweep.errors import InputError
+    from cascadesweep.sweep.config import load_sweep
+
+    if n_boot < 2 or collapse_boot < 0:
+        raise InputError(
+            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
+        )
+    cfg = load_sweep(file).with_overrides(
+        tracking_uri=tracking_uri, track=False if no_track else None
+    )
+    report = run_aggregate(
+        cfg, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed,
+        echo=lambda m: typer.echo(m, err=True),
+    )
+    for cell in report.cells:
+        row = cell.row()
+        parts = [f"eta={cell.eta:g} rule={cell.rule}: {cell.status}"]
+        for name in ("D", "tau_s", "z", "tau_t", "m"):
+            if name in row and row[name] == row[name]:
+                parts.append(f"{name}={row[name]:.3f}±{row.get(name + '_err', float('nan')):.3f}")
+        typer.echo("  ".join(parts))
+    typer.echo(f"{report.n_runs} runs; table {report.csv_path}; tracked: {report.tracked}")
+
 # --- tracked trajectories (issue 5) ----------------------------------------------------
+
+
+@tracks_app.command("analyse")
+def tracks_analyse(
+    paths: list[str] = typer.Argument(
+        ..., help="Tracker output: a file, a folder (TRex export), or TRex .npz files."
+    ),
+    out: str = typer.Option(..., "--out", help="Output folder (must not exist)."),
+    fps: float | None = typer.Option(None, "--fps", help="Frames per second (overrides the file)."),
+    format: str | None = typer.Option(
+        None, "--format", help="trex, idtrackerai, array, csv or movement (default: detected)."
+    ),
+    thresholds: str = typer.Option(
+        "0.05:1.5:30", "--thresholds", help="Radians: 'start:stop:count' or 'a,b,c'."
+    ),
+    max_gap: int = typer.Option(3, "--max-gap", help="Interpolate gaps up to this many frames."),
+    window: int = typer.Option(7, "--window", help="Savitzky-Golay window (frames, odd)."),
+    order: int = typer.Option(3, "--order", help="Savitzky-Golay polynomial order."),
+    min_speed: float | None = typer.Option(
+        None, "--min-speed", help="Do not count turns below this speed (units per second)."
+    ),
+    min_duration: int = typer.Option(
+        5, "--min-duration", help="Leadership: avalanches longer than this many frames."
+    ),
+    level: float = typer.Option(0.99, "--level", help="Coverage of the leadership null interval."),
+    null_form: str = typer.Option("exact", "--null-form", help="Leadership null: exact or paper."),
+    min_avalanches: int = typer.Option(
+        1000, "--min-avalanches", help="Interval rule: fewest avalanches per threshold."
+    ),
+    min_fluctuation: float = typer.Option(
+        1.0, "--min-fluctuation", help="Interval rule: sigma/mu of s and t above this."
+    ),
+    interval: str | None = typer.Option(
+        None, "--interval", help="Fix the threshold interval 'low,high' (radians)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the randomised null and bootstrap."),
+    n_boot: int = typer.Option(50, "--n-boot", help="Bootstrap replicates of the exponents."),
+    tracking_uri: str | None = typer.Option(
+        None, "--tracking-uri", help="MLflow URI (default: sqlite file in the output folder)."
+    ),
+    experiment: str = typer.Option("tracks", "--experiment", help="MLflow experiment name."),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
+    track: bool = typer.Option(True, "--track/--no-track", help="Log an MLflow run."),
+) -> None:
+    """Avalanches, threshold scan, exponents, null models and leadership of a tracked group."""
+    from cascadesweep.analysis.tracks import TrackSettings, parse_thresholds, run_tracks_analyse
+    from cascadesweep.errors import InputError
+
+    fixed = None
+    if interval is not None:
+        try:
+            low, high = (float(v) for v in interval.split(","))
+        except ValueError:
+            raise InputError(f"--interval must be 'low,high', got {interval!r}") from None
+        fixed = (low, high)
+    settings = TrackSettings(
+        thresholds=parse_thresholds(thresholds),
+        max_gap=max_gap,
+        smooth_window=window,
+        smooth_order=order,
+        min_speed=min_speed,
+        min_duration=min_duration,
+        level=level,
+        null_form=null_form,
+        min_avalanches=min_avalanches,
+        min_fluctuation=min_fluctuation,
+        interval=fixed,
+        seed=seed,
+    )
+    result, run_id = run_tracks_analyse(
+        paths,
+        out,
+        settings=settings,
+        format=format,
+        fps=fps,
+        tracking_uri=tracking_uri,
+        experiment=experiment,
+        figures=figures,
+        n_boot=n_boot,
+        track=track,
+    )
+    ex = result.exponents
+    typer.echo(
+        f"{result.source['n_individuals']} individuals, {result.source['n_frames']} frames, "
+        f"{len(settings.thresholds)} thresholds; interval {result.interval}"
+    )
+    for key in ("tau_s", "sigma_s", "tau_t", "sigma_t", "m"):
+        if key in ex:
+            typer.echo(f"  {key} = {ex[key]:.3f} +- {ex.get(key + '_err', float('nan')):.3f}")
+    if "interval_problem" in ex:
+        typer.secho(f"warning: {ex['interval_problem']}", err=True, fg=typer.colors.YELLOW)
+    names = result.flagged_individuals()
+    typer.echo(f"  outside the leadership null interval at some threshold: {names or 'none'}")
+    typer.echo(f"wrote {out}" + (f"; MLflow run {run_id}" if run_id else ""))
+
 
 # --- paper reproduction (issue 6) ------------------------------------------------------
 

@@ -58,6 +58,7 @@ __all__ = [
     "DEFAULT_THRESHOLDS",
     "TrackAnalysis",
     "TrackSettings",
+    "TrackingWarning",
     "analyse_tracks",
     "check_tracks",
     "count_active_frames",
@@ -69,6 +70,7 @@ __all__ = [
     "plot_leadership",
     "plot_leadership_vs_threshold",
     "plot_threshold_scan",
+    "run_tracks_analyse",
     "save_figures",
     "select_threshold_interval",
     "threshold_scan",
@@ -348,6 +350,11 @@ class TrackAnalysis:
     interval: tuple[float, float] | None
     exponents: dict[str, Any] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
+
+    def flagged_individuals(self) -> list[str]:
+        """Names of the individuals whose chi lies outside the null interval at some threshold."""
+        outside = np.asarray(self.leadership["outside"].values, dtype=bool).any(axis=0)
+        return [self.individuals[i] for i in np.flatnonzero(outside)]
 
 
 def _turning_hist(phi: np.ndarray) -> np.ndarray:
@@ -857,12 +864,12 @@ def plot_leadership_vs_threshold(result: TrackAnalysis) -> Any:
     fig, a = plt.subplots(figsize=(8, 5), constrained_layout=True)
     chi = lead["chi"].values
     flagged = np.flatnonzero(lead["outside"].values.any(axis=0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # thresholds where nobody took part
+        band_lo = np.nanmean(lead["chi_null_low"].values, axis=1)
+        band_hi = np.nanmean(lead["chi_null_high"].values, axis=1)
     a.fill_between(
-        thr,
-        np.nanmean(lead["chi_null_low"].values, axis=1),
-        np.nanmean(lead["chi_null_high"].values, axis=1),
-        color="0.85",
-        label="null interval (mean over individuals)",
+        thr, band_lo, band_hi, color="0.85", label="null interval (mean over individuals)"
     )
     for i in range(chi.shape[1]):
         if i in flagged:
@@ -1082,3 +1089,66 @@ def log_track_analysis(
         client.set_terminated(run_id, "FAILED")
         raise
     return str(run_id)
+
+
+class TrackingWarning(UserWarning):
+    """MLflow could not record the run; the files in the output folder are complete."""
+
+
+def run_tracks_analyse(
+    paths: Sequence[str | Path],
+    out: str | Path,
+    *,
+    settings: TrackSettings | None = None,
+    format: str | None = None,
+    fps: float | None = None,
+    tracking_uri: str | None = None,
+    experiment: str = "tracks",
+    figures: bool = True,
+    n_boot: int = 50,
+    track: bool = True,
+) -> tuple[TrackAnalysis, str | None]:
+    """Everything ``cascadesweep tracks analyse`` does: read, analyse, fit, write, log.
+
+    Settings, the output folder and the input are checked before any
+    compute. The files are written all-or-nothing
+    (:func:`write_track_analysis`); a tracking failure only warns.
+
+    Returns the analysis and the MLflow run id (None when not tracked).
+    """
+    from cascadesweep.io import load_trajectories
+
+    settings = settings or TrackSettings()
+    settings.validate()
+    out = Path(out)
+    if out.exists():
+        raise StoreError(f"output folder {out} already exists; choose a new one")
+    if n_boot < 0:
+        raise InputError(f"n_boot must be >= 0, got {n_boot}")
+    ds = load_trajectories(list(paths), format=format, fps=fps)
+    result = analyse_tracks(ds, settings)
+    t0 = time.perf_counter()
+    if result.interval is not None:
+        result.exponents = fit_track_exponents(
+            result.catalogue, result.interval, n_boot=n_boot, seed=settings.seed
+        )
+    else:
+        result.exponents = {
+            "interval_problem": (
+                f"no threshold gives >= {settings.min_avalanches} avalanches with sigma/mu of "
+                f"s and t > {settings.min_fluctuation}; pass --interval or lower --min-avalanches"
+            )
+        }
+    result.timings["exponents_s"] = time.perf_counter() - t0
+    write_track_analysis(result, out, figures=figures)
+    run_id = None
+    if track:
+        try:
+            run_id = log_track_analysis(result, out, tracking_uri, experiment)
+        except Exception as exc:  # tracking must never lose results
+            warnings.warn(
+                f"MLflow tracking failed ({exc}); the results in {out} are complete",
+                TrackingWarning,
+                stacklevel=2,
+            )
+    return result, run_id
