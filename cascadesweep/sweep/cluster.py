@@ -73,9 +73,7 @@ def jobqueue_cluster(settings: ClusterSettings, **overrides: Any) -> Any:
 
 
 @contextlib.contextmanager
-def open_client(
-    cfg: SweepConfig, echo: Callable[[str], None] | None = None
-) -> Iterator[Any]:
+def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Any]:
     """A :class:`distributed.Client` for the sweep's cluster; the cluster closes on exit.
 
     The Dask dashboard address is printed through ``echo``.

@@ -382,7 +382,8 @@ def _validate(data: Any, source: Path | None) -> SweepConfig:
         )
     data = dict(data)
     base = source.parent if source is not None else None
-    data["store"] = _resolve_location(data.get("store"), base)
+    if "store" in data:
+        data["store"] = _resolve_location(data["store"], base)
     tracking = data.get("tracking")
     if isinstance(tracking, dict) and isinstance(tracking.get("uri"), str):
         uri = tracking["uri"]

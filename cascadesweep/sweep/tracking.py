@@ -204,7 +204,10 @@ def child_runs(client: Any, experiment_id: str, parent_run_id: str, role: str) -
     token = None
     while True:
         page = client.search_runs(
-            [experiment_id], filter_string=flt, max_results=1000, page_token=token,
+            [experiment_id],
+            filter_string=flt,
+            max_results=1000,
+            page_token=token,
             order_by=["attributes.start_time ASC"],
         )
         for run in page:
@@ -227,6 +230,7 @@ def upsert_child_run(
     step: int = 0,
     run_name: str | None = None,
     existing: Any = _SEARCH,
+    status: str | None = None,
 ) -> str:
     """Get or create the child run (``role``, ``key``) of a parent run and log to it.
 
@@ -237,6 +241,7 @@ def upsert_child_run(
 
     ``existing`` may pass the child run found beforehand (from
     :func:`child_runs`), or ``None`` to create it; by default it is searched for.
+    ``status`` (``RUNNING``, ``FINISHED``, ...) is set when given and different.
 
     Returns
     -------
@@ -256,6 +261,12 @@ def upsert_child_run(
         new_params = None
     changed = {k: float(v) for k, v in (metrics or {}).items() if latest.get(k) != float(v)}
     _log_batch(client, run_id, params=new_params, metrics=changed, tags=tags, step=step)
+    current = "RUNNING" if found is None else found.info.status
+    if status is not None and status != current:
+        if status == "RUNNING":
+            client.update_run(run_id, status="RUNNING")
+        else:
+            client.set_terminated(run_id, status=status)
     return run_id
 
 
@@ -366,6 +377,7 @@ class SweepTracker:
                     tags={TAG_SWEEP: self.cfg.name, TAG_CELL: c.cell_id},
                     step=c.runs_done,
                     existing=known.get(c.cell_id),
+                    status="FINISHED" if c.complete else "RUNNING",
                 )
                 if self._cell_runs.get(c.cell_id) != ",".join(c.keys_done):
                     log_text_artifact(

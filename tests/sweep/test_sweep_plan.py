@@ -1,0 +1,126 @@
+"""Plan: content-addressed run keys, the grid's expansion, seeds added to reach a target."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import pytest
+from sweep_helpers import write_sweep
+
+from cascadesweep.catalogue import SCHEMA_VERSION
+from cascadesweep.model import SimulationParams
+from cascadesweep.sweep.config import load_sweep
+from cascadesweep.sweep.plan import cell_id, plan_runs, run_key, summarize_cells
+
+
+def test_run_key_is_the_hash_of_the_canonical_parameters():
+    p = SimulationParams(L=8, eta=0.1, seed=3)
+    # independent recomputation of the documented rule
+    canonical = {**p.model_dump(mode="json"), "schema_version": SCHEMA_VERSION}
+    text = json.dumps(canonical, sort_keys=True, separators=(",", ":"))
+    assert run_key(p) == hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"L": 9},
+        {"eta": 0.11},
+        {"seed": 4},
+        {"steps": 1001},
+        {"warmup": 7},
+        {"thresholds": (0.5,)},
+        {"threshold_factors": (2.8,)},
+        {"variant": "fixed_leader"},
+        {"leader_weight": 2.0},
+        {"perturb_every": 100},
+        {"v0": 0.05},
+        {"rho": 2.0},
+        {"sample_every": 10},
+        {"trace_frames": 5},
+        {"perturb_amplitude": 1.0},
+    ],
+)
+def test_run_key_changes_with_every_parameter(change):
+    base = dict(L=8, eta=0.1, seed=3, steps=1000)
+    assert run_key(SimulationParams(**base)) != run_key(SimulationParams(**{**base, **change}))
+
+
+def test_plan_expands_the_grid_and_keys_do_not_depend_on_name_or_store(tmp_path):
+    cfg = load_sweep(write_sweep(tmp_path))
+    specs = plan_runs(cfg)
+    assert len(specs) == 2 * 2 * 3
+    assert len({s.key for s in specs}) == len(specs)
+    assert {(s.cell["L"], s.cell["eta"], s.seed) for s in specs} == {
+        (L, eta, seed) for L in (8, 12) for eta in (0.1, 0.2) for seed in (0, 1, 2)
+    }
+    other = load_sweep(write_sweep(tmp_path, name="renamed", store="/tmp/elsewhere.zarr"))
+    assert [s.key for s in plan_runs(other)] == [s.key for s in specs]
+    spec = specs[0]
+    assert spec.cell["rules"] == {"c2.5": 2.5 * math.pi * spec.cell["eta"], "abs1.4": 1.4}
+
+
+def _summary(spec, counts):
+    """A stored-run summary with ``counts`` avalanches per rule (rule order of the sweep)."""
+    rules = spec.cell["rules"]
+    values = sorted(set(rules.values()))
+    n = [0] * len(values)
+    for (_, value), c in zip(rules.items(), counts, strict=True):
+        n[values.index(value)] = c
+    return {
+        "key": spec.key,
+        "L": spec.cell["L"],
+        "eta": spec.cell["eta"],
+        "seed": spec.seed,
+        "thresholds": values,
+        "n_avalanches": n,
+        "dropped": [1] * len(values),
+        "kernel_seconds": 0.5,
+        "particle_updates": 1000.0,
+    }
+
+
+def test_target_adds_seeds_until_every_rule_holds_the_target(tmp_path):
+    cfg = load_sweep(
+        write_sweep(tmp_path, grid={"L": [8], "eta": [0.1], "seeds": 2, "target_avalanches": 100})
+    )
+    first = plan_runs(cfg)
+    assert [s.seed for s in first] == [0, 1]
+    # two runs done with 10 avalanches under rule 1 and 30 under rule 2: the scarcer rule
+    # decides; 80 more at 10 per run -> 8 more seeds, 10 in all
+    summaries = {s.key: _summary(s, [10, 30]) for s in first}
+    second = plan_runs(cfg, summaries)
+    assert [s.seed for s in second] == list(range(10))
+    summaries.update({s.key: _summary(s, [10, 30]) for s in second})
+    assert [s.seed for s in plan_runs(cfg, summaries)] == list(range(10))  # target reached
+    cells = summarize_cells(cfg, plan_runs(cfg, summaries), summaries)
+    assert {c.cell_id: c.avalanches for c in cells} == {
+        cell_id(8, 0.1, "c2.5"): 100,
+        cell_id(8, 0.1, "abs1.4"): 300,
+    }
+    assert all(c.runs_done == c.runs_planned == 10 and c.dropped == 10 for c in cells)
+
+
+def test_target_respects_max_seeds_and_a_cell_without_avalanches(tmp_path):
+    cfg = load_sweep(
+        write_sweep(
+            tmp_path,
+            grid={"L": [8], "eta": [0.1], "seeds": 2, "target_avalanches": 10**6, "max_seeds": 5},
+        )
+    )
+    first = plan_runs(cfg)
+    summaries = {s.key: _summary(s, [0, 0]) for s in first}
+    assert [s.seed for s in plan_runs(cfg, summaries)] == [0, 1, 2, 3]  # doubles when empty
+    summaries = {s.key: _summary(s, [1, 1]) for s in first}
+    assert len(plan_runs(cfg, summaries)) == 5  # capped
+
+
+def test_summaries_of_other_sweeps_are_not_counted(tmp_path):
+    cfg = load_sweep(
+        write_sweep(tmp_path, grid={"L": [8], "eta": [0.1], "seeds": 1, "target_avalanches": 20})
+    )
+    spec = plan_runs(cfg)[0]
+    alien = {**_summary(spec, [50, 50]), "key": "f" * 24}  # same L, eta, seed; another key
+    assert [s.seed for s in plan_runs(cfg, {alien["key"]: alien})] == [0]
