@@ -12,6 +12,7 @@ Wide layout
 
 from __future__ import annotations
 
+import csv
 import re
 from pathlib import Path
 
@@ -33,7 +34,13 @@ _WIDE = (
 def _read(path: str | Path) -> pd.DataFrame:
     try:
         df = pd.read_csv(path, sep=None, engine="python")
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+    except (
+        OSError,
+        UnicodeDecodeError,
+        csv.Error,
+        pd.errors.ParserError,
+        pd.errors.EmptyDataError,
+    ) as exc:
         raise TrajectoryError(f"{path}: cannot read as CSV ({exc})") from exc
     if df.empty:
         raise TrajectoryError(f"{path}: no rows")
