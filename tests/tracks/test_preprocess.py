@@ -1,4 +1,4 @@
-"""Velocity (Eq. 1), turning angles (Eq. 2), smoothing and gap handling against hand-computed cases."""
+"""Velocity (Eq. 1), turning angles (Eq. 2), smoothing and gaps, against hand-computed cases."""
 
 from __future__ import annotations
 

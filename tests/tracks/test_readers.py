@@ -265,7 +265,7 @@ def test_movement_without_keypoints(tmp_path: Path, rng: np.random.Generator):
 def test_format_override_and_unknown(tmp_path: Path, rng: np.random.Generator):
     pos = _positions(rng)
     np.save(tmp_path / "pos.dat.npy", pos)
-    with pytest.raises(TrajectoryError, match="not an idtracker.ai dictionary"):
+    with pytest.raises(TrajectoryError, match=r"not an idtracker\.ai dictionary"):
         load_trajectories(tmp_path / "pos.dat.npy", format="idtrackerai")
     (tmp_path / "x.weird").write_text("hello")
     with pytest.raises(TrajectoryError, match="cannot tell the format"):
@@ -278,11 +278,11 @@ def test_unreadable_and_absent_files(tmp_path: Path):
     with pytest.raises(TrajectoryError, match="do not exist"):
         load_trajectories(tmp_path / "nope.npy")
     (tmp_path / "broken.npy").write_bytes(b"not a numpy file at all")
-    with pytest.raises(TrajectoryError, match="broken.npy"):
+    with pytest.raises(TrajectoryError, match=r"broken\.npy"):
         load_trajectories(tmp_path / "broken.npy")
     (tmp_path / "broken.npz").write_bytes(b"PK garbage")
-    with pytest.raises(TrajectoryError, match="broken.npz"):
+    with pytest.raises(TrajectoryError, match=r"broken\.npz"):
         load_trajectories(tmp_path / "broken.npz")
     (tmp_path / "empty.csv").write_text("")
-    with pytest.raises(TrajectoryError, match="empty.csv"):
+    with pytest.raises(TrajectoryError, match=r"empty\.csv"):
         load_trajectories(tmp_path / "empty.csv")
