@@ -8,7 +8,8 @@ counts into avalanche records (DESIGN.md, "Avalanches"):
   of frames, its size the sum of the counts, its initiators the count of its
   first frame;
 * an avalanche still open when recording stops is dropped and counted, and so
-  is one that was already open when recording started (left-censored).
+  is one that was already open when recording started (left-censored) and
+  goes on into the first recorded frame.
 
 Numba only: arrays in, arrays out, no allocation in the per-frame path.
 
@@ -55,10 +56,22 @@ def new_detector_state(n_thresholds: int, previous_counts: np.ndarray | None = N
     """
     state = np.zeros((n_thresholds, STATE_COLUMNS), dtype=np.int64)
     if previous_counts is not None:
-        for k in range(n_thresholds):
-            if previous_counts[k] > 0:
-                state[k, 0] = CENSORED
+        censor_open(state, np.ascontiguousarray(previous_counts, dtype=np.int64))
     return state
+
+
+@njit(cache=True, nogil=True)
+def censor_open(state, previous_counts):
+    """Mark thresholds whose frame before recording was active as left-censored.
+
+    Such an avalanche is dropped (and counted in ``dropped``) if it goes on into
+    the recorded frames; if the first recorded frame is quiet it ended before
+    recording and leaves no trace.
+    """
+    for k in range(state.shape[0]):
+        if previous_counts[k] > 0:
+            state[k, 0] = CENSORED
+            state[k, 3] = 0
 
 
 def records_capacity(n_frames: int) -> int:
@@ -112,7 +125,8 @@ def advance_detector(counts, frame, since, state, records, n_records, dropped):
             n_records[k] = j + 1
             state[k, 0] = QUIET
         elif s == CENSORED:
-            dropped[k] += 1
+            if state[k, 3] > 0:  # it reached into the recorded frames
+                dropped[k] += 1
             state[k, 0] = QUIET
 
 
@@ -120,9 +134,9 @@ def advance_detector(counts, frame, since, state, records, n_records, dropped):
 def finish_detector(state, dropped):
     """Stop recording: every avalanche still open is dropped and counted."""
     for k in range(state.shape[0]):
-        if state[k, 0] != QUIET:
+        if state[k, 0] == OPEN or (state[k, 0] == CENSORED and state[k, 3] > 0):
             dropped[k] += 1
-            state[k, 0] = QUIET
+        state[k, 0] = QUIET
 
 
 @njit(cache=True, nogil=True)

@@ -1,0 +1,461 @@
+"""Vicsek model with a (perturbed) global leader: one step and the run loop (Numba, pure).
+
+The step (DESIGN.md, "The model"; the paper's Methods, "Vicsek model with
+leadership"), from ``(r(t), theta(t))`` to ``t + 1``:
+
+1. on a perturbation step the leader's heading turns by Delta (switching:
+   a random particle becomes the leader first and turns from its own heading);
+2. every follower ``i``: ``V_i = sum_{|r_j - r_i| <= R} v_j`` (minimum image,
+   ``i`` included) plus ``w v_L`` for the leader: a global leader is counted
+   once (with weight ``w``) whether or not it is a neighbour, a short-range
+   leader only when it is one; ``theta_i(t+1) = angle(V_i) + eta xi_i`` with
+   ``xi_i ~ U[-pi, pi]``. The leader keeps its heading;
+3. ``r_i(t+1) = r_i(t) + v_i(t)`` (velocity at t), mod L;
+4. turning angle of every follower ``phi_i = |wrap(theta_i(t+1) - theta_i(t))|``.
+
+How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15):
+headings are stored as unit vectors ``(c, s) = (cos theta, sin theta)``, so the
+neighbour sum needs no transcendental; ``angle(V) + eta xi`` is applied as a
+rotation of ``V / |V|`` by the noise angle (its sine and cosine from a
+Taylor polynomial accurate to the last bit, :func:`sincos`); the turning
+angle is never formed: ``phi > phi_th`` iff the chord ``|e(t+1) - e(t)|^2 >
+4 sin^2(phi_th / 2)``, and the histogram bin of ``phi`` is found from the
+chord by a table and exact comparisons with the bin edges' chords. Particles
+are kept in cell order (:mod:`cascadesweep.kernels.cells`), re-sorted every
+step by a counting sort fused with the update.
+
+Variant codes: see ``STANDARD`` ... ``SWITCHING_LEADER`` below.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from cascadesweep.kernels.avalanches import advance_detector, censor_open
+from cascadesweep.kernels.cells import build_verlet, min_image, sort_into_cells
+from cascadesweep.kernels.rng import (
+    STREAM_NOISE,
+    STREAM_PERTURB,
+    stream_key,
+    uniform,
+    uniform_bits,
+)
+
+STANDARD = 0
+FIXED_LEADER = 1
+PERTURBED_LEADER = 2
+SHORT_RANGE_LEADER = 3
+SWITCHING_LEADER = 4
+
+# istate (int64) slots
+I_STEP = 0  # global step (warm-up included) of the next step to take
+I_LEADER_SLOT = 1  # storage slot of the leader, -1 without leader
+I_LEADER_ID = 2  # particle id of the leader, -1 without leader
+I_LAST_PERTURB = 3  # global step of the last perturbation, -1 if none
+I_N_SAMPLES = 4  # polarization samples written into the current buffer
+ISTATE_SIZE = 5
+# cfg_i (int64) slots
+C_N = 0  # particles
+C_NC = 1  # cells per side of the list grid
+C_VARIANT = 2
+C_PERTURB_EVERY = 3
+C_WARMUP = 4
+C_TOTAL = 5  # warm-up + recorded steps
+C_SAMPLE_EVERY = 6
+C_SEED = 7
+C_REBUILD = 8  # re-sort and rebuild the Verlet lists every this many steps
+CFG_I_SIZE = 9
+# cfg_f (float64) slots
+F_L, F_R, F_V0, F_ETA, F_WEIGHT, F_AMPLITUDE, F_SKIN = range(7)
+CFG_F_SIZE = 7
+# fstate (float64) slots
+S_POL_SUM = 0
+FSTATE_SIZE = 1
+
+CHORD_TABLE_SIZE = 8192  # cells of the chord lookup table on [0, 2]
+
+_TWO_OVER_PI = 2.0 / math.pi
+_PIO2_HI = 1.5707963267948966  # nearest double to pi/2
+_PIO2_LO = 6.123233995736766e-17  # pi/2 - _PIO2_HI
+# Taylor coefficients of sin and cos; on |r| <= pi/4 the first omitted terms
+# are below 1e-19, so the polynomial error is far under one ulp.
+_S3, _S5, _S7, _S9, _S11, _S13, _S15, _S17 = (
+    (-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 9)
+)
+_C4, _C6, _C8, _C10, _C12, _C14, _C16, _C18 = (
+    (-1.0) ** k / math.factorial(2 * k) for k in range(2, 10)
+)
+
+
+@njit(cache=True, inline="always")
+def sincos(a):
+    """``(sin a, cos a)`` for ``|a| <= 2 pi``, within ~1 ulp of libm; branch-free."""
+    k = math.floor(a * _TWO_OVER_PI + 0.5)
+    r = (a - k * _PIO2_HI) - k * _PIO2_LO
+    r2 = r * r
+    ps = _S13 + r2 * (_S15 + r2 * _S17)
+    ps = _S7 + r2 * (_S9 + r2 * (_S11 + r2 * ps))
+    ps = _S3 + r2 * (_S5 + r2 * ps)
+    sp = r + r * r2 * ps
+    pc = _C14 + r2 * (_C16 + r2 * _C18)
+    pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
+    pc = _C4 + r2 * (_C6 + r2 * pc)
+    cp = 1.0 - 0.5 * r2 + r2 * r2 * pc
+    q = k - 4.0 * math.floor(0.25 * k)  # quadrant 0, 1, 2, 3 (as a float)
+    odd = q == 1.0 or q == 3.0
+    s1 = cp if odd else sp
+    c1 = sp if odd else cp
+    s1 = -s1 if q >= 2.0 else s1
+    c1 = -c1 if (q == 1.0 or q == 2.0) else c1
+    return s1, c1
+
+
+@njit(cache=True)
+def sincos_array(a, out_sin, out_cos):
+    """Vector form of :func:`sincos` (tests)."""
+    for i in range(a.shape[0]):
+        out_sin[i], out_cos[i] = sincos(a[i])
+
+
+@njit(cache=True, inline="always")
+def perturbation_delta(seed, step, amplitude):
+    """Leader rotation Delta at ``step``: U[-pi, pi], or +-amplitude when ``amplitude >= 0``."""
+    key = stream_key(seed, STREAM_PERTURB, step)
+    u = uniform(key, 0)
+    if amplitude < 0.0:
+        return math.pi * (2.0 * u - 1.0)
+    if u < 0.5:
+        return amplitude
+    return -amplitude
+
+
+@njit(cache=True, inline="always")
+def switching_leader_id(seed, step, n):
+    """Id of the particle that becomes the leader at a perturbation ``step`` (switching)."""
+    key = stream_key(seed, STREAM_PERTURB, step)
+    k = int(uniform(key, 1) * n)
+    if k >= n:
+        k = n - 1
+    return k
+
+
+@njit(cache=True, inline="always")
+def _is_perturbation(step, variant, warmup, every):
+    if variant < PERTURBED_LEADER:
+        return False
+    d = (step - warmup) % every
+    if d < 0:
+        d += every
+    return d == 0
+
+
+@njit(cache=True, inline="always")
+def _turning_bin(chord, edge_chord, chord_table, n_bins):
+    m = int(chord * (CHORD_TABLE_SIZE / 2))
+    if m >= CHORD_TABLE_SIZE:
+        m = CHORD_TABLE_SIZE - 1
+    b = chord_table[m]
+    while b < n_bins - 1 and chord >= edge_chord[b + 1]:
+        b += 1
+    return b
+
+
+@njit(cache=True, nogil=True)
+def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy):
+    """Pass 1: ``V_i`` of every follower into ``vx, vy`` (mode 0 none, 1 global, 2 short-range)."""
+    n = x.shape[0]
+    half_L = 0.5 * L
+    cl = 0.0
+    sl = 0.0
+    if ls >= 0:
+        cl = c[ls]
+        sl = s[ls]
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        ax = 0.0
+        ay = 0.0
+        for e in range(nb_start[i], nb_start[i + 1]):
+            j = nb[e]
+            dx = min_image(x[j] - xi, L, half_L)
+            dy = min_image(y[j] - yi, L, half_L)
+            # a 0/1 factor, not a conditional add: compiles branch-free, and
+            # adding 0 * c[j] leaves the sum's bits unchanged
+            m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
+            ax += m * c[j]
+            ay += m * s[j]
+        if mode != 0:
+            if leader_flag[i]:
+                if weight != 1.0:  # already counted once among the neighbours
+                    ax += (weight - 1.0) * cl
+                    ay += (weight - 1.0) * sl
+            elif mode == 1:
+                ax += weight * cl
+                ay += weight * sl
+        vx[i] = ax
+        vy[i] = ay
+
+
+@njit(cache=True, nogil=True)
+def _noise_bits(ids, key, bits):
+    """Pass 2a: the noise uniform of every particle (as the bits of 1 + u)."""
+    for i in range(ids.shape[0]):
+        bits[i] = uniform_bits(key, ids[i])
+
+
+@njit(cache=True, nogil=True)
+def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord):
+    """Pass 2b (branch-free, vectorisable): new headings, chords of the turns, moves."""
+    for i in range(x.shape[0]):
+        ax = vx[i]
+        ay = vy[i]
+        norm2 = ax * ax + ay * ay
+        nonzero = norm2 > 0.0
+        inv = 1.0 / math.sqrt(norm2 if nonzero else 1.0)
+        ux = ax * inv if nonzero else 1.0  # angle(0) = 0, as atan2(0, 0)
+        uy = ay * inv if nonzero else 0.0
+        sa, ca = sincos(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
+        cnew = ux * ca - uy * sa
+        snew = uy * ca + ux * sa
+        ci = c[i]
+        si = s[i]
+        ddc = cnew - ci
+        dds = snew - si
+        chord[i] = math.sqrt(ddc * ddc + dds * dds)
+        xx = x[i] + v0 * ci
+        yy = y[i] + v0 * si
+        xx = xx + L if xx < 0.0 else xx
+        xx = xx - L if xx >= L else xx
+        yy = yy + L if yy < 0.0 else yy
+        yy = yy - L if yy >= L else yy
+        x[i] = xx
+        y[i] = yy
+        c[i] = cnew
+        s[i] = snew
+
+
+@njit(cache=True, inline="always")
+def _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, value):
+    """Set ``leader_flag[i] = value`` for every ``i`` that has the leader within R."""
+    half_L = 0.5 * L
+    xl = x[ls]
+    yl = y[ls]
+    for e in range(nb_start[ls], nb_start[ls + 1]):
+        i = nb[e]
+        # the same arithmetic as follower i's own test of the leader in pass 1
+        dx = min_image(xl - x[i], L, half_L)
+        dy = min_image(yl - y[i], L, half_L)
+        if dx * dx + dy * dy <= R2:
+            leader_flag[i] = value
+
+
+@njit(cache=True, nogil=True)
+def run_chunk(
+    x,
+    y,
+    c,
+    s,
+    ids,
+    cell_start,
+    scratch_f,
+    bits,
+    leader_flag,
+    istate,
+    fstate,
+    cfg_i,
+    cfg_f,
+    thr_chord,
+    edge_chord,
+    chord_table,
+    hist,
+    counts,
+    prev_counts,
+    det_state,
+    records,
+    n_records,
+    dropped,
+    trace,
+    samples,
+    max_steps,
+):
+    """Advance the simulation by up to ``max_steps`` steps; return the number taken.
+
+    Stops early (returning fewer) when the run is complete, when a threshold's
+    record buffer could overflow in the next step, or when the polarization
+    sample buffer is full; the caller drains the buffers and calls again.
+
+    Parameters
+    ----------
+    x, y, c, s : float64[N]
+        Positions and heading unit vectors, in cell order (updated in place).
+    ids : int64[N]
+        Particle id of each slot.
+    cell_start : int64[nc * nc + 1]
+        First slot of each cell at the last re-sort.
+    scratch_f : float64[3, N]; bits : uint64[N]; leader_flag : uint8[N]
+        Work space (contents irrelevant between calls; leader_flag all zero).
+    istate, fstate, cfg_i, cfg_f
+        Counters and configuration (slot constants ``I_*``, ``S_*``, ``C_*``, ``F_*``).
+    thr_chord : float64[K]
+        ``2 sin(phi_th / 2)`` of the thresholds, ascending.
+    edge_chord : float64[B + 1]; chord_table : int64[CHORD_TABLE_SIZE]
+        Chords ``2 sin(phi / 2)`` of the histogram edges and the lookup table.
+    hist : int64[B]
+        Turning-angle histogram of the followers (recorded frames).
+    counts, prev_counts : int64[K]
+        Active counts of the last frame and of the last warm-up frame.
+    det_state, records, n_records, dropped
+        Avalanche detector (:mod:`cascadesweep.kernels.avalanches`).
+    trace : int64[K, T]
+        Active counts of the first ``T`` recorded frames.
+    samples : float64[S]
+        Polarization samples; ``istate[I_N_SAMPLES]`` of them are filled.
+    max_steps : int
+        Most steps to take.
+    """
+    n = cfg_i[C_N]
+    nc = cfg_i[C_NC]
+    variant = cfg_i[C_VARIANT]
+    every = cfg_i[C_PERTURB_EVERY]
+    warmup = cfg_i[C_WARMUP]
+    total = cfg_i[C_TOTAL]
+    sample_every = cfg_i[C_SAMPLE_EVERY]
+    rebuild_every = cfg_i[C_REBUILD]
+    seed = cfg_i[C_SEED]
+    n_trace = trace.shape[1]
+    L = cfg_f[F_L]
+    R2 = cfg_f[F_R] * cfg_f[F_R]
+    r_list = cfg_f[F_R] + cfg_f[F_SKIN]
+    v0 = cfg_f[F_V0]
+    noise_scale = math.pi * cfg_f[F_ETA]
+    weight = cfg_f[F_WEIGHT]
+    amplitude = cfg_f[F_AMPLITUDE]
+    n_thr = thr_chord.shape[0]
+    n_bins = hist.shape[0]
+    cap_records = records.shape[1]
+    cap_samples = samples.shape[0]
+    has_leader = variant != STANDARD
+    mode = 0
+    if has_leader:
+        mode = 2 if variant == SHORT_RANGE_LEADER else 1
+
+    vx = scratch_f[0]
+    vy = scratch_f[1]
+    chord = scratch_f[2]
+    u1 = bits.view(np.float64)
+    nb_start = np.zeros(n + 1, np.int64)
+    nb = np.empty(16 * n + 64, np.int32)
+    lists_ok = False
+
+    taken = 0
+    while taken < max_steps:
+        step = istate[I_STEP]
+        if step >= total:
+            break
+        if istate[I_N_SAMPLES] >= cap_samples:
+            break
+        full = False
+        for k in range(n_thr):
+            if n_records[k] >= cap_records:
+                full = True
+        if full:
+            break
+        frame = step - warmup
+        recording = frame >= 0
+
+        # neighbour lists: re-sort and rebuild on the global schedule (and on entry)
+        scheduled = step % rebuild_every == 0
+        if scheduled:
+            sort_into_cells(x, y, c, s, ids, L, nc, cell_start)
+            lid = istate[I_LEADER_ID]
+            if lid >= 0:
+                for q in range(n):
+                    if ids[q] == lid:
+                        istate[I_LEADER_SLOT] = q
+                        break
+        if scheduled or not lists_ok:
+            got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb)
+            while got < 0:
+                nb = np.empty(2 * (-got) + 64, np.int32)
+                got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb)
+            lists_ok = True
+
+        # 1. leader perturbation
+        ls = istate[I_LEADER_SLOT]
+        if has_leader and _is_perturbation(step, variant, warmup, every):
+            if variant == SWITCHING_LEADER:
+                new_id = switching_leader_id(seed, step, n)
+                for q in range(n):
+                    if ids[q] == new_id:
+                        ls = q
+                        break
+                istate[I_LEADER_SLOT] = ls
+                istate[I_LEADER_ID] = new_id
+            delta = perturbation_delta(seed, step, amplitude)
+            sd = math.sin(delta)
+            cd = math.cos(delta)
+            c0 = c[ls]
+            s0 = s[ls]
+            c[ls] = c0 * cd - s0 * sd
+            s[ls] = s0 * cd + c0 * sd
+            istate[I_LAST_PERTURB] = step
+
+        # 2. alignment sums, noise, new headings; 3. moves
+        cl = 0.0
+        sl = 0.0
+        if has_leader:
+            cl = c[ls]
+            sl = s[ls]
+            _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, 1)
+        _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy)
+        if has_leader:
+            _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, 0)
+        _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
+        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord)
+        if has_leader:  # the leader keeps its heading
+            c[ls] = cl
+            s[ls] = sl
+
+        # 4. turning angles of the followers and the streaming reductions
+        for k in range(n_thr):
+            counts[k] = 0
+        sum_c = 0.0
+        sum_s = 0.0
+        for i in range(n):
+            sum_c += c[i]
+            sum_s += s[i]
+            if i == ls:
+                continue
+            ch = chord[i]
+            for k in range(n_thr):
+                if ch > thr_chord[k]:
+                    counts[k] += 1
+                else:
+                    break
+            if recording:
+                hist[_turning_bin(ch, edge_chord, chord_table, n_bins)] += 1
+
+        if recording:
+            if frame == 0 and warmup > 0:
+                censor_open(det_state, prev_counts)
+            pol = math.sqrt(sum_c * sum_c + sum_s * sum_s) / n
+            fstate[S_POL_SUM] += pol
+            if frame % sample_every == 0:
+                ns = istate[I_N_SAMPLES]
+                samples[ns] = pol
+                istate[I_N_SAMPLES] = ns + 1
+            if frame < n_trace:
+                for k in range(n_thr):
+                    trace[k, frame] = counts[k]
+            last = istate[I_LAST_PERTURB]
+            since = step - last if last >= 0 else -1
+            advance_detector(counts, frame, since, det_state, records, n_records, dropped)
+        elif frame == -1:
+            for k in range(n_thr):
+                prev_counts[k] = counts[k]
+        istate[I_STEP] = step + 1
+        taken += 1
+    return taken
