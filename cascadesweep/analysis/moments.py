@@ -41,8 +41,9 @@ DEFAULT_Q = np.round(np.arange(0.0, 6.0001, 0.1), 10)
 _MARGIN = 1.0  # auto q range starts this far above tau - 1 (corrections ~ s_c**-margin)
 _MARGIN_MIN = 0.5  # ... or this far, when the well-sampled orders are few
 _WIDTH = 2.5  # and spans this much q, capped where moments rest on < _MIN_NEFF avalanches
+_MIN_WIDTH = 0.5  # narrowest q range fitted
 _Z_FLAG = 3.0
-_MIN_NEFF = 30  # effective avalanches behind the top moment: bias of log <s^q> ~ 1/(2 n_eff)
+_MIN_NEFF = 50  # effective avalanches behind the top moment: bias of log <s^q> ~ 1/(2 n_eff)
 _MIN_EFFECT = 0.05  # smallest D or tau - 1 called scale-free, besides 3 standard deviations
 
 
@@ -239,7 +240,7 @@ def _fit_range(core: _Core, q_range: tuple[float, float]) -> dict[str, Any]:
 def _auto_range(core: _Core, q_floor: float, q_cap: float) -> tuple[float, float]:
     q_max_grid = float(core.q.max())
     lo = max(q_floor, 1.0)
-    hi = max(min(lo + _WIDTH, q_cap, q_max_grid), lo + 1.0)
+    hi = max(min(lo + _WIDTH, q_cap, q_max_grid), lo + _MIN_WIDTH)
     for _ in range(6):
         fit = _fit_range(core, (lo, hi))
         tau = fit["tau"]
@@ -247,9 +248,11 @@ def _auto_range(core: _Core, q_floor: float, q_cap: float) -> tuple[float, float
             break
         new_lo = max(q_floor, round(tau - 1.0 + _MARGIN, 1))
         new_hi = min(new_lo + _WIDTH, q_cap, q_max_grid)
-        if new_hi - new_lo < 1.0:  # too few well-sampled orders: trade margin for width
+        if new_hi - new_lo < _MIN_WIDTH:  # too few well-sampled orders: trade margin for width
             new_lo = max(q_floor, round(tau - 1.0 + _MARGIN_MIN, 1))
-            new_hi = max(min(new_lo + _WIDTH, q_cap, q_max_grid), min(new_lo + 1.0, q_max_grid))
+            new_hi = max(
+                min(new_lo + _WIDTH, q_cap, q_max_grid), min(new_lo + _MIN_WIDTH, q_max_grid)
+            )
         if abs(new_lo - lo) < 0.05:
             break
         lo, hi = new_lo, new_hi
@@ -288,8 +291,8 @@ def fit_moment_scaling(
         ``(q_min, q_max)`` of the linear fit of ``sigma(q)``, or ``"auto"``:
         iterate ``q_min = tau - 1 + 1``, ``q_max = q_min + 2.5`` from a first fit
         on ``[1, 3.5]``, with ``q_max`` capped at the largest order whose
-        moment rests on at least 30 effective avalanches at every size (if
-        that leaves less than a unit of ``q``, ``q_min = tau - 1 + 0.5``).
+        moment rests on at least 50 effective avalanches at every size (if
+        that leaves less than 0.5 of ``q``, ``q_min = tau - 1 + 0.5``).
     n_boot
         Bootstrap replicates (ignored when ``weights`` is given).
     seed
@@ -394,8 +397,8 @@ def fit_moment_scaling(
         problems.append(
             f"fit range starts at q={qr[0]:.2f}, close to tau-1={tau - 1:.2f}: corrections large"
         )
-    if qr[1] - qr[0] < 1.0 - 1e-9:
-        problems.append(f"q range {qr} narrower than 1")
+    if qr[1] - qr[0] < _MIN_WIDTH - 1e-9:
+        problems.append(f"q range {qr} narrower than {_MIN_WIDTH}")
     if fit["multiscaling"]:
         problems.append(
             f"sigma(q) is not linear (slope change z={fit['linearity_z']:.1f}): multiscaling"

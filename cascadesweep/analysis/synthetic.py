@@ -117,6 +117,7 @@ def truncated_power_law(
     n_per_run: int = 1000,
     amplitude: float = 1.0,
     seed: int | None = 0,
+    rounding: str = "floor",
 ) -> SyntheticSample:
     """Truncated power law with ``s_c = amplitude * L**D`` and a duration partner.
 
@@ -136,6 +137,11 @@ def truncated_power_law(
         Prefactor of ``s_c``.
     seed
         Random seed.
+    rounding
+        ``"floor"``: sizes ``floor(x)``, whose ccdf is exactly the scaling form
+        at every integer (for collapses); ``"rint"``: sizes ``rint(x)``, whose
+        moments follow the continuous law to second order in ``1/s_c`` (for
+        moment analyses at small ``s_c``).
     """
     Ls = _check_grid(L_values, n_runs, n_per_run)
     problems = []
@@ -145,13 +151,15 @@ def truncated_power_law(
         problems.append(f"D must be > 0, got {D}")
     if z is not None and not 0 < z <= D:
         problems.append(f"z must lie in (0, D={D}], got {z}")
+    if rounding not in ("floor", "rint"):
+        problems.append(f"rounding must be 'floor' or 'rint', got {rounding!r}")
     if problems:
         raise InputError("; ".join(problems))
     rng = np.random.default_rng(seed)
     parts = []
     for L in Ls:
         s_cont = _power_law_cont(rng, n_runs * n_per_run, tau_s, amplitude * L**D)
-        size = np.floor(s_cont)
+        size = np.floor(s_cont) if rounding == "floor" else np.maximum(1.0, np.rint(s_cont))
         if z is None:
             dur = np.ones_like(size)
         else:
@@ -263,41 +271,65 @@ def multiscaling_cascade(
 
 
 def to_catalogues(
-    sample: SyntheticSample,
+    sample: SyntheticSample | Sequence[SyntheticSample],
     eta: float = 0.2,
-    threshold: float = 1.0,
+    thresholds: Sequence[float] = (1.0,),
     extra_attrs: dict[str, object] | None = None,
+    key_prefix: str = "synthetic",
 ) -> list[xr.Dataset]:
-    """Split a synthetic sample into one schema-valid catalogue per run.
+    """Split synthetic samples into one schema-valid catalogue per run.
 
-    Each catalogue has one threshold (``threshold`` radians) and attrs ``L``,
-    ``eta``, ``seed`` (the run label), ``run_key`` (``"synthetic-<run>"``)
-    plus ``extra_attrs``.
+    Parameters
+    ----------
+    sample
+        One sample per threshold (a single sample serves every threshold);
+        all must share their ``run`` and ``L`` structure.
+    eta
+        Noise recorded in the attrs.
+    thresholds
+        Thresholds in radians, ascending, one per sample.
+    extra_attrs
+        More attrs for every run (e.g. ``threshold_factors``).
+    key_prefix
+        Run keys are ``"<key_prefix>-<run>"``.
+
+    Returns
+    -------
+    list of xarray.Dataset
+        Attrs ``L``, ``eta``, ``seed`` (the run label), ``run_key`` and ``extra_attrs``.
     """
     from cascadesweep.catalogue import N_TURNING_BINS, build_catalogue
 
+    thr = [float(x) for x in thresholds]
+    samples = [sample] * len(thr) if isinstance(sample, SyntheticSample) else list(sample)
+    if len(samples) != len(thr):
+        raise InputError(f"{len(samples)} samples for {len(thr)} thresholds")
+    ref = samples[0]
     out = []
-    for r in np.unique(sample.run):
-        sel = sample.run == r
-        n = int(sel.sum())
-        rec = np.zeros((n, 5), np.int64)
-        rec[:, 0] = sample.size[sel]
-        rec[:, 1] = sample.duration[sel]
-        rec[:, 2] = np.cumsum(sample.duration[sel] + 1) - sample.duration[sel] - 1
-        rec[:, 3] = -1
-        rec[:, 4] = 1
+    for r in np.unique(ref.run):
+        records = []
+        for smp in samples:
+            sel = smp.run == r
+            n = int(sel.sum())
+            rec = np.zeros((n, 5), np.int64)
+            rec[:, 0] = smp.size[sel]
+            rec[:, 1] = smp.duration[sel]
+            rec[:, 2] = np.cumsum(smp.duration[sel] + 1) - smp.duration[sel] - 1
+            rec[:, 3] = -1
+            rec[:, 4] = 1
+            records.append(rec)
         attrs: dict[str, object] = {
-            "L": float(sample.L[sel][0]),
+            "L": round(float(ref.L[ref.run == r][0])),
             "eta": float(eta),
             "seed": int(r),
-            "run_key": f"synthetic-{int(r)}",
+            "run_key": f"{key_prefix}-{int(r)}",
         }
         attrs.update(extra_attrs or {})
         out.append(
             build_catalogue(
-                thresholds=np.array([threshold]),
-                records=[rec],
-                dropped=np.zeros(1, np.int64),
+                thresholds=np.array(thr),
+                records=records,
+                dropped=np.zeros(len(thr), np.int64),
                 turning_hist=np.zeros(N_TURNING_BINS, np.int64),
                 attrs=attrs,
             )
