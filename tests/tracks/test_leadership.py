@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import independent_turners
 from scipy.stats import binom
+from tracks_helpers import independent_turners, planted_leader_turns
 
 from cascadesweep.analysis.leadership import (
     analyse_leadership,
@@ -121,15 +121,6 @@ def test_calibration_independent_turners(rng: np.random.Generator):
     assert int(lead5["outside"].values[ok5].sum()) <= binom.ppf(0.999, int(ok5.sum()), 0.01)
 
 
-def planted_leader_turns(rng: np.random.Generator, n_frames: int, n_ind: int) -> np.ndarray:
-    """Background independent turns, plus cascades that individual 0 starts a frame early."""
-    phi = independent_turners(rng, n_frames, n_ind, scale=0.1)
-    for e in np.flatnonzero(rng.random(n_frames - 12) < 0.01):
-        phi[e, 0] = 1.5
-        for j in range(1, n_ind):
-            if rng.random() < 0.7:
-                phi[e + rng.integers(1, 8), j] = 1.5  # followers react 1 to 7 frames later
-    return phi
 
 
 def test_planted_leader_is_flagged(rng: np.random.Generator):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import independent_turners
+from tracks_helpers import independent_turners
 
 from cascadesweep.analysis.nullmodel import (
     analytic_null_model,
