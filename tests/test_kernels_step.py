@@ -26,7 +26,10 @@ def wrap(a: np.ndarray) -> np.ndarray:
 
 
 def oracle_step(params, x, y, theta, leader, step):
-    """One step in particle-id order; returns x, y, theta, leader, phi (followers, NaN for leader)."""
+    """One step in particle-id order.
+
+    Returns x, y, theta, the leader and phi (turning angles, NaN for the leader).
+    """
     n = x.shape[0]
     L = float(params.L)
     variant = params.variant
@@ -131,7 +134,7 @@ def test_one_step_matches_oracle(rng, case, step):
     sim = Simulation.from_configuration(params, x, y, theta, leader=0, step=step)
     assert sim.advance(1) == 1
     ox, oy, otheta, oleader, phi = oracle_step(params, x, y, theta, 0, step)
-    kx, ky, ktheta, kc, ks = kernel_arrays(sim)
+    kx, ky, _, kc, ks = kernel_arrays(sim)
     assert np.max(periodic_diff(kx, ox, L)) < TOL
     assert np.max(periodic_diff(ky, oy, L)) < TOL
     assert np.max(np.abs(kc - np.cos(otheta))) < TOL
@@ -178,6 +181,7 @@ def test_many_steps_match_oracle(rng, case):
         x, y, theta, leader, _ = oracle_step(params, x, y, theta, leader, step)
         assert sim.advance(1) == 1
         kx, ky, _, kc, ks = kernel_arrays(sim)
+        assert np.max(periodic_diff(ky, y, L)) < 1e-9, step
         # errors of ~1e-16 per step can grow where |V| is small; 1e-9 is still far below
         # any neighbour-set change
         assert np.max(periodic_diff(kx, x, L)) < 1e-9, step
