@@ -121,8 +121,6 @@ def test_calibration_independent_turners(rng: np.random.Generator):
     assert int(lead5["outside"].values[ok5].sum()) <= binom.ppf(0.999, int(ok5.sum()), 0.01)
 
 
-
-
 def test_planted_leader_is_flagged(rng: np.random.Generator):
     phi = planted_leader_turns(rng, 20_000, 12)
     thr = np.array([0.6, 0.9])

@@ -1,0 +1,151 @@
+"""``cascadesweep tracks analyse``: real TRex data end to end, MLflow, errors and exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+from cascadesweep.analysis.trajectories import TrajectoryWarning
+from cascadesweep.cli import app
+from cascadesweep.errors import InputError, StoreError
+
+FAST = ["--thresholds", "0.1:0.3:5", "--min-avalanches", "300", "--n-boot", "4"]
+
+
+def _mlflow_runs(uri: str, experiment: str) -> list:
+    from mlflow import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(experiment)
+    assert exp is not None
+    return client.search_runs([exp.experiment_id])
+
+
+def test_analyse_shared_trex_end_to_end(trex_locusts: Path, tmp_path: Path):
+    out = tmp_path / "locusts"
+    args = ["tracks", "analyse", str(trex_locusts), "--fps", "5", "--out", str(out)]
+    args += ["--min-speed", "1.0", *FAST]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # MLflow's own deprecation noise is not under test
+        res = CliRunner().invoke(app, args, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    gaps = [w for w in caught if issubclass(w.category, TrajectoryWarning)]
+    assert gaps and "gaps longer than 3 frames" in str(gaps[0].message)
+    assert "15 individuals, 4545 frames" in res.output
+    for name in (
+        "catalogue.zarr",
+        "null_catalogue.zarr",
+        "analysis.zarr",
+        "exponents.json",
+        "leadership.csv",
+        "threshold_scan.csv",
+        "mlflow.db",
+    ):
+        assert (out / name).exists(), name
+    figs = sorted(p.name for p in (out / "figures").iterdir())
+    assert figs == [
+        "distributions.png",
+        "leadership.png",
+        "leadership_vs_threshold.png",
+        "threshold_scan.png",
+    ]
+    summary = json.loads((out / "exponents.json").read_text())
+    assert summary["source"]["fps"] == 5 and summary["source"]["n_individuals"] == 15
+    assert summary["interval"] is not None
+    assert summary["exponents"]["tau_s"] > 1 and summary["exponents"]["sigma_s"] > 0
+    cat = xr.open_zarr(out / "catalogue.zarr", consolidated=False)
+    assert cat.attrs["source_software"] == "TRex"
+    assert int(cat["initiator_count"].sum()) == int(cat["n_initiators"].sum())
+    runs = _mlflow_runs(f"sqlite:///{out / 'mlflow.db'}", "tracks")
+    assert len(runs) == 1
+    run = runs[0]
+    assert run.info.status == "FINISHED"
+    assert run.data.metrics["tau_s"] == pytest.approx(summary["exponents"]["tau_s"])
+    assert run.data.params["min_speed"] == "1.0"
+    from mlflow import MlflowClient
+
+    arts = MlflowClient(f"sqlite:///{out / 'mlflow.db'}").list_artifacts(run.info.run_id, "figures")
+    assert len(arts) == 4
+
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    cmd = [sys.executable, "-m", "cascadesweep.cli", "tracks", "analyse", *args]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+def test_bad_input_exit_code_and_nothing_written(tmp_path: Path):
+    np.save(tmp_path / "one.npy", np.random.default_rng(0).uniform(0, 9, (200, 1, 2)))
+    res = _cli(str(tmp_path / "one.npy"), "--out", str(tmp_path / "o1"), "--no-track", cwd=tmp_path)
+    assert res.returncode == 2  # main() turns the error into a message and exit code 2
+    assert "at least 2 individuals" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o1").exists()
+
+    def invoke(*args: str) -> BaseException | None:
+        r = CliRunner().invoke(app, ["tracks", "analyse", *args])
+        return r.exception
+
+    (tmp_path / "exists").mkdir()
+    exc = invoke(str(tmp_path / "one.npy"), "--out", str(tmp_path / "exists"))
+    assert isinstance(exc, StoreError) and "already exists" in str(exc)
+    exc = invoke(
+        str(tmp_path / "one.npy"), "--out", str(tmp_path / "o2"), "--thresholds", "0.5,0.2"
+    )
+    assert isinstance(exc, InputError) and "strictly increasing" in str(exc)
+    exc = invoke(str(tmp_path / "missing.npy"), "--out", str(tmp_path / "o3"))
+    assert isinstance(exc, InputError) and "do not exist" in str(exc)
+    exc = invoke(str(tmp_path / "one.npy"), "--out", str(tmp_path / "o4"), "--interval", "0.3")
+    assert isinstance(exc, InputError) and "--interval" in str(exc)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exists", "one.npy"]
+
+
+@pytest.mark.integration
+def test_tracking_to_a_real_mlflow_server(tmp_path: Path, rng: np.random.Generator):
+    """A separately started `mlflow server` on 127.0.0.1 receives the run (stopped by PID)."""
+    from sweep_helpers import free_port, mlflow_cmd, running, wait_for_http
+    from tracks_helpers import independent_turners, walk_from_turns
+
+    pos = walk_from_turns(rng, independent_turners(rng, 3000, 6, 0.2))
+    np.save(tmp_path / "group.npy", pos)
+    port = free_port()
+    root = tmp_path / "server"
+    root.mkdir()
+    with running(mlflow_cmd(port, root), root / "server.log") as proc:
+        wait_for_http(f"http://127.0.0.1:{port}/health", proc, timeout=120)
+        uri = f"http://127.0.0.1:{port}"
+        res = CliRunner().invoke(
+            app,
+            [
+                "tracks",
+                "analyse",
+                str(tmp_path / "group.npy"),
+                "--fps",
+                "25",
+                "--out",
+                str(tmp_path / "out"),
+                "--tracking-uri",
+                uri,
+                "--experiment",
+                "fish",
+                "--no-figures",
+                "--thresholds",
+                "0.2:0.5:4",
+                "--interval",
+                "0.2,0.4",
+                "--n-boot",
+                "0",
+            ],
+            catch_exceptions=False,
+        )
+        assert res.exit_code == 0, res.output
+        runs = _mlflow_runs(uri, "fish")
+        assert len(runs) == 1 and runs[0].info.status == "FINISHED"
+        assert runs[0].data.params["fps"] == "25.0"
+    assert not (tmp_path / "out" / "mlflow.db").exists()  # nothing tracked locally
