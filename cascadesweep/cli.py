@@ -35,6 +35,101 @@ def _root(
 
 # --- simulation core (issue 2) ---------------------------------------------------------
 
+
+@app.command("simulate")
+def simulate_cmd(
+    L: int = typer.Option(64, "--L", help="Box side (N = rho L^2 particles)."),
+    eta: float = typer.Option(0.2, "--eta", help="Noise amplitude in [0, 1]."),
+    rho: float = typer.Option(1.0, "--rho", help="Density."),
+    R: float = typer.Option(1.0, "--R", help="Interaction radius."),
+    v0: float = typer.Option(0.03, "--v0", help="Speed."),
+    variant: str = typer.Option(
+        "perturbed_leader",
+        "--variant",
+        help="standard, fixed_leader, perturbed_leader, short_range_leader, switching_leader.",
+    ),
+    leader_weight: float = typer.Option(1.0, "--leader-weight", help="Leader counted w times."),
+    perturb_every: int = typer.Option(250, "--perturb-every", help="Steps between perturbations."),
+    perturb_amplitude: float | None = typer.Option(
+        None, "--perturb-amplitude", help="Fixed |Delta| (random sign); default U[-pi, pi]."
+    ),
+    steps: int = typer.Option(100_000, "--steps", help="Recorded steps."),
+    warmup: int = typer.Option(10_000, "--warmup", help="Steps before recording."),
+    threshold: list[float] = typer.Option(
+        [], "--threshold", help="Absolute threshold in radians (repeatable)."
+    ),
+    threshold_factor: list[float] = typer.Option(
+        [], "--threshold-factor", help="c in phi_th = c pi eta (repeatable; default 2.5)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    sample_every: int = typer.Option(100, "--sample-every", help="Polarization sampling period."),
+    trace_frames: int = typer.Option(10_000, "--trace-frames", help="Frames of activity kept."),
+    chunk_steps: int = typer.Option(10_000, "--chunk-steps", help="Steps per kernel call."),
+    out: str | None = typer.Option(None, "--out", help="Write the catalogue here (Zarr)."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+) -> None:
+    """Run one simulation, print a summary, optionally write its catalogue to Zarr."""
+    import math
+    import warnings
+    from pathlib import Path
+
+    from cascadesweep.errors import InputError
+    from cascadesweep.model import NoiseFloorWarning, make_params, simulate
+
+    kwargs: dict[str, object] = dict(
+        L=L, eta=eta, rho=rho, R=R, v0=v0, variant=variant, leader_weight=leader_weight,
+        perturb_every=perturb_every, perturb_amplitude=perturb_amplitude, steps=steps,
+        warmup=warmup, seed=seed, sample_every=sample_every, trace_frames=trace_frames,
+    )  # fmt: skip
+    if threshold or threshold_factor:
+        kwargs["thresholds"] = tuple(threshold)
+        kwargs["threshold_factors"] = tuple(threshold_factor)
+    if out is not None and "://" not in out and Path(out).exists():
+        raise InputError(f"--out: {out!r} already exists; refusing to overwrite it")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NoiseFloorWarning)
+        params = make_params(**kwargs)
+    for w in caught:
+        typer.secho(f"warning: {w.message}", err=True, fg=typer.colors.YELLOW)
+
+    bar = None
+    if not no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=params.warmup + params.steps, unit="step", unit_scale=True)
+
+    def _progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.update(done - bar.n)
+
+    try:
+        ds = simulate(params, chunk_steps=chunk_steps, progress=_progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    typer.echo(
+        f"N={params.n_particles} L={params.L} eta={params.eta} variant={params.variant.value} "
+        f"steps={params.steps} (+{params.warmup} warm-up)"
+    )
+    typer.echo(f"{'threshold (rad)':>16} {'/(pi eta)':>10} {'avalanches':>11} {'dropped':>8}")
+    for k, th in enumerate(ds["threshold_value"].values):
+        rel = th / (math.pi * params.eta) if params.eta > 0 else float("nan")
+        typer.echo(
+            f"{th:16.4f} {rel:10.3f} {int(ds['n_avalanches'][k]):11d} {int(ds['dropped'][k]):8d}"
+        )
+    typer.echo(f"polarization (time average): {float(ds['polarization_mean']):.4f}")
+    typer.echo(
+        f"kernel time: {ds.attrs['kernel_seconds']:.2f} s, "
+        f"{ds.attrs['particle_updates_per_second'] / 1e6:.2f} M particle-updates/s"
+    )
+    if out is not None:
+        try:
+            ds.to_zarr(out, mode="w-", consolidated=False)
+        except (FileExistsError, ValueError) as exc:  # ValueError: zarr's "already exists"
+            raise InputError(f"--out: cannot write {out!r}: {exc}") from None
+        typer.echo(f"catalogue written to {out}")
+
+
 # --- sweep service (issue 3) -----------------------------------------------------------
 
 
