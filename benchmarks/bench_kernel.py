@@ -1,0 +1,162 @@
+"""Kernel throughput: particle-updates per second, one thread, against a NumPy/SciPy baseline.
+
+Perturbed leader, 4 thresholds, eta = 0.2, at L = 32, 64, 128, 220 (N = L^2),
+after JIT warm-up and 300 steps into the run; medians of several repeats. The
+baseline is the same step written with NumPy and scipy.spatial.cKDTree
+(periodic box), measured in the same run. Also peak memory (ru_maxrss of a
+fresh subprocess) of a whole run at 10^4 and 10^6 steps at L = 16.
+
+Run:  NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_kernel.py [--quick]
+Prints figures; asserts nothing about timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+import warnings
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cascadesweep.catalogue import N_TURNING_BINS
+from cascadesweep.model import Simulation, make_params
+
+THRESHOLDS = dict(thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8))
+
+
+def params_for(L: int, steps: int = 10**7, warmup: int = 0):
+    return make_params(L=L, eta=0.2, steps=steps, warmup=warmup, seed=1, **THRESHOLDS)
+
+
+def kernel_rate(L: int, repeats: int, seconds: float) -> float:
+    sim = Simulation(params_for(L))
+    sim.advance(300)  # JIT warm-up and out of the initial disorder
+    n = sim.params.n_particles
+    t0 = time.perf_counter()
+    sim.advance(20)
+    per_step = max((time.perf_counter() - t0) / 20, 1e-6)
+    steps = max(20, int(seconds / per_step))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sim.advance(steps)
+        rates.append(n * steps / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
+class NumpyVicsek:
+    """The same perturbed-leader step with NumPy and cKDTree (no Numba)."""
+
+    def __init__(self, L: int, eta: float = 0.2, seed: int = 1) -> None:
+        rng = np.random.default_rng(seed)
+        self.L, self.eta, self.n = float(L), eta, L * L
+        self.pos = rng.uniform(0, L, (self.n, 2))
+        self.theta = rng.uniform(-np.pi, np.pi, self.n)
+        self.rng = rng
+        self.thr = np.sort(np.array([1.8, 2.0, 2.5 * np.pi * eta, 2.8 * np.pi * eta]))
+        self.hist = np.zeros(N_TURNING_BINS, np.int64)
+        self.step_no = 0
+
+    def step(self) -> None:
+        n, L = self.n, self.L
+        if self.step_no % 250 == 0:
+            self.theta[0] = (self.theta[0] + self.rng.uniform(-np.pi, np.pi) + np.pi) % (
+                2 * np.pi
+            ) - np.pi
+        self.pos %= L  # cKDTree wants [0, L)
+        tree = cKDTree(self.pos, boxsize=L)
+        pairs = tree.query_pairs(1.0, output_type="ndarray")
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        i, j = pairs[:, 0], pairs[:, 1]
+        vx = c + np.bincount(i, c[j], n) + np.bincount(j, c[i], n)
+        vy = s + np.bincount(i, s[j], n) + np.bincount(j, s[i], n)
+        near_leader = np.zeros(n, bool)
+        near_leader[j[i == 0]] = True
+        near_leader[i[j == 0]] = True
+        vx[~near_leader] += c[0]
+        vy[~near_leader] += s[0]
+        new = np.arctan2(vy, vx) + self.eta * np.pi * self.rng.uniform(-1, 1, n)
+        new[0] = self.theta[0]
+        self.pos += 0.03 * np.column_stack([c, s])
+        self.pos %= L
+        phi = np.abs((new - self.theta + np.pi) % (2 * np.pi) - np.pi)[1:]
+        self.counts = (phi[:, None] > self.thr[None, :]).sum(axis=0)
+        b = np.minimum((phi * (N_TURNING_BINS / np.pi)).astype(np.int64), N_TURNING_BINS - 1)
+        self.hist += np.bincount(b, minlength=N_TURNING_BINS)
+        self.theta = (new + np.pi) % (2 * np.pi) - np.pi
+        self.step_no += 1
+
+
+def numpy_rate(L: int, repeats: int, seconds: float) -> float:
+    model = NumpyVicsek(L)
+    for _ in range(5):
+        model.step()
+    t0 = time.perf_counter()
+    model.step()
+    steps = max(3, int(seconds / max(time.perf_counter() - t0, 1e-6)))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            model.step()
+        rates.append(model.n * steps / (time.perf_counter() - t0))
+    return float(np.median(rates))
+
+
+_MEMORY_CHILD = """
+import resource, sys, warnings
+from cascadesweep.model import make_params, simulate
+steps = int(sys.argv[1])
+ds = simulate(make_params(L=16, eta=0.2, steps=steps, warmup=1000, seed=2,
+                          thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8)))
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, ds.sizes["avalanche"])
+"""
+
+
+def peak_memory_kib(steps: int) -> tuple[int, int]:
+    out = subprocess.run(
+        [sys.executable, "-c", _MEMORY_CHILD, str(steps)],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    return int(out[0]), int(out[1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer, shorter repeats")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[32, 64, 128, 220])
+    ap.add_argument("--no-memory", action="store_true")
+    args = ap.parse_args()
+    repeats, seconds = (3, 0.5) if args.quick else (5, 2.0)
+    warnings.simplefilter("ignore")
+    threads = os.environ["NUMBA_NUM_THREADS"]
+    print(f"one thread (NUMBA_NUM_THREADS={threads}), {repeats} repeats of ~{seconds:g} s, medians")
+    print("perturbed leader, eta = 0.2, 4 thresholds")
+    print(f"{'L':>5} {'N':>7} {'kernel M/s':>11} {'numpy M/s':>10} {'ratio':>7}")
+    rates = {}
+    for L in args.sizes:
+        k = kernel_rate(L, repeats, seconds)
+        b = numpy_rate(L, repeats, seconds / 2)
+        rates[L] = k
+        print(f"{L:5d} {L * L:7d} {k / 1e6:11.2f} {b / 1e6:10.3f} {k / b:7.1f}")
+    if 32 in rates and 220 in rates:
+        print(f"rate(L=220) / rate(L=32) = {rates[220] / rates[32]:.3f} (1 = cost linear in N)")
+    if not args.no_memory:
+        small, n_small = peak_memory_kib(10**4)
+        big, n_big = peak_memory_kib(10**5 if args.quick else 10**6)
+        big_steps = "1e5" if args.quick else "1e6"
+        print(f"peak RSS, L=16: 1e4 steps {small / 1024:.1f} MiB ({n_small} avalanches), "
+              f"{big_steps} steps {big / 1024:.1f} MiB ({n_big} avalanches), "
+              f"ratio {big / small:.3f}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
