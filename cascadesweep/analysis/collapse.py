@@ -153,6 +153,21 @@ class _Curves:
     logx: list[np.ndarray]
     logp: list[np.ndarray]
     dlogp: list[np.ndarray]
+    _splines: dict[int, list[Any]] = field(default_factory=dict)
+
+    def splines(self, order: int) -> list[Any]:
+        """Interpolating splines of ``log10 P_c`` against ``log10 x``, one per curve (cached).
+
+        Rescaling only translates a curve in both axes, and an interpolating
+        spline of translated data is the translated spline, so these serve
+        every trial exponent.
+        """
+        if order not in self._splines:
+            self._splines[order] = [
+                make_interp_spline(x, y, k=min(order, x.size - 1))
+                for x, y in zip(self.logx, self.logp, strict=True)
+            ]
+        return self._splines[order]
 
 
 def _rescale(cv: _Curves, tau: float, c: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -173,14 +188,17 @@ def collapse_objective(
     Returns a large penalty growing with the gap when the rescaled curves
     share no interval of ``log10 X``.
     """
-    X, Y = _rescale(cv, tau, c)
-    lo, hi = _overlap(X)
+    shift_x = c * cv.loglam
+    shift_y = c * (tau - 1.0) * cv.loglam
+    lo = max(float(x[0] - sx) for x, sx in zip(cv.logx, shift_x, strict=True))
+    hi = min(float(x[-1] - sx) for x, sx in zip(cv.logx, shift_x, strict=True))
     if not hi > lo:
         return _PENALTY * (1.0 + lo - hi)
     grid = np.linspace(lo, hi, n_interp)
-    vals = np.empty((len(X), n_interp))
-    for i, (x, y) in enumerate(zip(X, Y, strict=True)):
-        vals[i] = make_interp_spline(x, y, k=min(spline_order, x.size - 1))(grid)
+    vals = np.empty((cv.loglam.size, n_interp))
+    for i, spl in enumerate(cv.splines(spline_order)):
+        # the spline of the rescaled curve, evaluated through the original one
+        vals[i] = spl(np.clip(grid + shift_x[i], cv.logx[i][0], cv.logx[i][-1])) + shift_y[i]
     return float(vals.var(axis=0).sum())
 
 

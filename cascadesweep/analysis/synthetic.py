@@ -118,6 +118,7 @@ def truncated_power_law(
     amplitude: float = 1.0,
     seed: int | None = 0,
     rounding: str = "floor",
+    duration_noise: float = 0.0,
 ) -> SyntheticSample:
     """Truncated power law with ``s_c = amplitude * L**D`` and a duration partner.
 
@@ -142,6 +143,10 @@ def truncated_power_law(
         at every integer (for collapses); ``"rint"``: sizes ``rint(x)``, whose
         moments follow the continuous law to second order in ``1/s_c`` (for
         moment analyses at small ``s_c``).
+    duration_noise
+        Standard deviation of a log-normal factor on the duration,
+        ``t = rint(x**(1/m) exp(duration_noise G))``: sizes then scatter at
+        fixed duration, as in real avalanches (exponents unchanged).
     """
     Ls = _check_grid(L_values, n_runs, n_per_run)
     problems = []
@@ -151,6 +156,8 @@ def truncated_power_law(
         problems.append(f"D must be > 0, got {D}")
     if z is not None and not 0 < z <= D:
         problems.append(f"z must lie in (0, D={D}], got {z}")
+    if not duration_noise >= 0:
+        problems.append(f"duration_noise must be >= 0, got {duration_noise}")
     if rounding not in ("floor", "rint"):
         problems.append(f"rounding must be 'floor' or 'rint', got {rounding!r}")
     if problems:
@@ -163,7 +170,8 @@ def truncated_power_law(
         if z is None:
             dur = np.ones_like(size)
         else:
-            dur = np.clip(np.rint(s_cont ** (z / D)), 1, size)
+            factor = np.exp(duration_noise * rng.standard_normal(s_cont.size))
+            dur = np.clip(np.rint(s_cont ** (z / D) * factor), 1, size)
         parts.append((size, dur))
     size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
     truth = {"tau_s": tau_s, "D": D}

@@ -1,0 +1,166 @@
+"""`cascadesweep aggregate FILE` end to end: a real RunStore, real MLflow (SQLite), the CLI.
+
+The store holds synthetic catalogues with known exponents written by
+RunStore.write_run, plus a run off the grid and a run whose completion
+marker is missing: neither may enter the table.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from cascadesweep.analysis.aggregate import ROLE_AGGREGATE, analyse_cell, exponents_paths
+from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law
+from cascadesweep.cli import app
+from cascadesweep.sweep.config import load_sweep
+from cascadesweep.sweep.store import COMPLETE, RunStore
+
+ETA = 0.2
+RULES = (2.5, 2.8)
+
+
+@pytest.fixture
+def sweep(tmp_path: Path) -> Path:
+    doc = {
+        "name": "aggtest",
+        "grid": {
+            "L": [8, 16, 32, 64],
+            "eta": [ETA, 0.3],  # eta 0.3 has no runs: its cells are reported empty
+            "thresholds": [{"factor": c} for c in RULES],
+            "seeds": 4,
+        },
+        "model": {"perturbations": 4, "warmup": 200, "trace_frames": 100, "sample_every": 50},
+        "store": "data/agg.zarr",
+    }
+    path = tmp_path / "agg.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    cfg = load_sweep(path)
+    store = RunStore(cfg.store)
+    # rule c2.5: tau_s = 1.5, D = 2; rule c2.8: tau_s = 1.25, D = 2 (same runs, two thresholds)
+    a = truncated_power_law(
+        [8, 16, 32, 64, 128],
+        tau_s=1.5,
+        D=2.0,
+        z=1.0,
+        n_runs=4,
+        n_per_run=3000,
+        seed=1,
+        rounding="rint",
+        duration_noise=0.2,
+    )
+    b = truncated_power_law(
+        [8, 16, 32, 64, 128],
+        tau_s=1.25,
+        D=2.0,
+        z=1.0,
+        n_runs=4,
+        n_per_run=3000,
+        seed=2,
+        rounding="rint",
+        duration_noise=0.2,
+    )
+    thresholds = [c * math.pi * ETA for c in RULES]
+    cats = to_catalogues(
+        [a, b],
+        eta=ETA,
+        thresholds=thresholds,
+        extra_attrs={"threshold_factors": list(RULES)},
+        key_prefix="agg",
+    )
+    for ds in cats:
+        store.write_run(ds.attrs["run_key"], ds)
+    # run agg-0 (L=8) loses its marker: incomplete, must be ignored; L=128 is off the grid
+    shutil.rmtree(Path(cfg.store) / COMPLETE / "agg-0")
+    return path
+
+
+def _children(cfg):
+    from cascadesweep.sweep import tracking as tr
+
+    client = tr.tracking_client(cfg.tracking_uri)
+    exp = client.get_experiment_by_name(cfg.name)
+    parent = tr.get_sweep_run_id(client, cfg, create=False)
+    return client, tr.child_runs(client, exp.experiment_id, parent, ROLE_AGGREGATE)
+
+
+@pytest.mark.integration
+def test_aggregate_cli_end_to_end_and_rerun_replaces(sweep: Path):
+    runner = CliRunner()
+    args = ["aggregate", str(sweep), "--n-boot", "40", "--collapse-boot", "4"]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    cfg = load_sweep(sweep)
+    csv_path, json_path = exponents_paths(cfg.store)
+    assert Path(csv_path).parent == Path(cfg.store).parent
+    doc = json.loads(Path(json_path).read_text())
+    rows = {(r["eta"], r["rule"]): r for r in doc["rows"]}
+    assert set(rows) == {(ETA, "c2.5"), (ETA, "c2.8"), (0.3, "c2.5"), (0.3, "c2.8")}
+    first = rows[(ETA, "c2.5")]
+    assert first["n_runs"] == 15  # 16 on the grid, one incomplete
+    assert first["L_values"] == "8 16 32 64"
+    assert first["D"] == pytest.approx(2.0, abs=4 * first["D_err"] + 0.03)
+    assert first["tau_s"] == pytest.approx(1.5, abs=4 * first["tau_s_err"] + 0.03)
+    second = rows[(ETA, "c2.8")]
+    assert second["tau_s"] == pytest.approx(1.25, abs=4 * second["tau_s_err"] + 0.03)
+    for key in ("z", "tau_t", "m", "collapse_s_tau", "collapse_s_D", "z_m_Dz"):
+        assert first[key] is not None, key
+    assert rows[(0.3, "c2.5")]["status"].startswith("empty")
+    assert rows[(0.3, "c2.5")].get("D") is None
+    header = Path(csv_path).read_text().splitlines()[0].split(",")
+    assert {"eta", "rule", "D", "D_err", "tau_s", "status", "problems"} <= set(header)
+
+    client, kids = _children(cfg)
+    assert set(kids) == {
+        "eta=0.2,rule=c2.5",
+        "eta=0.2,rule=c2.8",
+        "eta=0.3,rule=c2.5",
+        "eta=0.3,rule=c2.8",
+    }
+    run = client.get_run(kids["eta=0.2,rule=c2.5"].info.run_id)
+    assert run.data.metrics["D"] == pytest.approx(first["D"])
+    assert run.data.metrics["D_err"] == pytest.approx(first["D_err"])
+    figs = {Path(f.path).name for f in client.list_artifacts(run.info.run_id, "figures")}
+    assert {"ccdf_size.png", "collapse_size.png", "sigma_q_size.png", "average_size.png"} <= figs
+
+    # a second aggregation updates the same child runs, adds none
+    ids = {k: v.info.run_id for k, v in kids.items()}
+    res2 = runner.invoke(app, [*args[:2], "--n-boot", "30", "--collapse-boot", "3"])
+    assert res2.exit_code == 0, res2.output
+    _, kids2 = _children(cfg)
+    assert {k: v.info.run_id for k, v in kids2.items()} == ids
+    from cascadesweep.sweep import tracking as tr
+
+    exp = client.get_experiment_by_name(cfg.name)
+    allruns = client.search_runs(
+        [exp.experiment_id], filter_string=f"tags.`{tr.TAG_ROLE}` = '{ROLE_AGGREGATE}'"
+    )
+    assert len(allruns) == 4
+
+
+def test_aggregate_without_tracking_and_bad_file(sweep: Path, tmp_path: Path):
+    runner = CliRunner()
+    res = runner.invoke(
+        app, ["aggregate", str(sweep), "--no-track", "--n-boot", "20", "--collapse-boot", "0"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "tracked: False" in res.output
+    assert not (Path(load_sweep(sweep).store).parent / "mlflow.db").exists()
+    res = runner.invoke(app, ["aggregate", str(sweep), "--n-boot", "1"])
+    assert res.exit_code != 0
+
+
+def test_analyse_cell_too_few_sizes_is_marked_not_computed():
+    smp = truncated_power_law([8, 16], n_runs=3, n_per_run=200, seed=1)
+    cell = analyse_cell(smp.size, smp.duration, smp.L, smp.run, n_boot=10, collapse_boot=0)
+    assert cell.sizes is None and cell.status.startswith("failed")
+    assert any("at least 3 system sizes" in p for p in cell.problems)
+    empty = analyse_cell(np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0, int))
+    assert empty.status.startswith("empty") and "D" not in empty.row()
