@@ -29,6 +29,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import xarray as xr
+from numba import njit
 from scipy.signal import convolve
 from scipy.stats import binom
 
@@ -94,6 +95,25 @@ def leadership_probability(
     return chi, n_led, n_part
 
 
+@njit(cache=True, nogil=True)
+def _pb_dp(values, counts, out):
+    """Add Bernoulli trials one at a time: exact, O(n^2), no cancellation."""
+    out[:] = 0.0
+    out[0] = 1.0
+    n = 0
+    for j in range(values.shape[0]):
+        p = values[j]
+        q = 1.0 - p
+        for _ in range(counts[j]):
+            n += 1
+            for k in range(n, 0, -1):
+                out[k] = out[k] * q + out[k - 1] * p
+            out[0] *= q
+
+
+_DP_LIMIT = 3000  # trials; above, binomials of the distinct probabilities are FFT-convolved
+
+
 def poisson_binomial_pmf(p: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
     """Exact distribution of a sum of independent Bernoulli trials.
 
@@ -102,8 +122,7 @@ def poisson_binomial_pmf(p: np.ndarray, counts: np.ndarray | None = None) -> np.
     p
         Success probabilities.
     counts
-        Optional multiplicity of each probability (trials sharing ``p``
-        are combined into one binomial first).
+        Optional multiplicity of each probability.
 
     Returns
     -------
@@ -112,8 +131,10 @@ def poisson_binomial_pmf(p: np.ndarray, counts: np.ndarray | None = None) -> np.
 
     Notes
     -----
-    The binomials of the distinct probabilities are convolved pairwise
-    (FFT for long factors), O(n log^2 n); negative round-off is clipped.
+    Up to a few thousand trials, a dynamic programme adds one trial at a
+    time (exact up to round-off, O(n^2)); beyond, trials sharing a
+    probability are combined into binomials that are convolved pairwise
+    (FFT), O(n log^2 n), with negative round-off clipped.
     """
     p = np.asarray(p, dtype=np.float64).ravel()
     if counts is None:
@@ -124,9 +145,12 @@ def poisson_binomial_pmf(p: np.ndarray, counts: np.ndarray | None = None) -> np.
             raise InputError(f"counts has shape {counts.shape}, p has {values.shape}")
     if np.any((values < 0) | (values > 1)) or not np.isfinite(values).all():
         raise InputError("probabilities must lie in [0, 1]")
+    n = int(counts.sum())
+    if n <= _DP_LIMIT:
+        out = np.empty(n + 1)
+        _pb_dp(values, counts.astype(np.int64), out)
+        return out
     factors = [binom.pmf(np.arange(c + 1), c, v) for v, c in zip(values, counts, strict=True)]
-    if not factors:
-        return np.ones(1)
     while len(factors) > 1:
         merged = [
             np.clip(convolve(factors[j], factors[j + 1]), 0.0, None)

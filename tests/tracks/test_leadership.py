@@ -29,7 +29,7 @@ def _pb_oracle(p: list[float]) -> np.ndarray:
     return np.array(pmf)
 
 
-def test_poisson_binomial_against_oracle(rng: np.random.Generator):
+def test_poisson_binomial_against_oracle(rng: np.random.Generator, monkeypatch):
     for n in (1, 7, 60, 300):
         p = rng.uniform(0, 1, n)
         np.testing.assert_allclose(poisson_binomial_pmf(p), _pb_oracle(list(p)), atol=1e-12)
@@ -38,6 +38,13 @@ def test_poisson_binomial_against_oracle(rng: np.random.Generator):
     np.testing.assert_allclose(
         poisson_binomial_pmf(np.full(50, 0.3)), binom.pmf(np.arange(51), 50, 0.3), atol=1e-14
     )
+    # the FFT path (taken for many trials) agrees with the oracle too
+    from cascadesweep.analysis import leadership
+
+    monkeypatch.setattr(leadership, "_DP_LIMIT", 50)
+    big, counts = rng.uniform(0, 1, 12), rng.integers(10, 40, 12)
+    fft = poisson_binomial_pmf(big, counts)
+    np.testing.assert_allclose(fft, _pb_oracle(list(np.repeat(big, counts))), atol=1e-12)
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         poisson_binomial_pmf(np.array([0.5, 1.5]))
 
