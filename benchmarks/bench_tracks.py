@@ -123,10 +123,11 @@ def main() -> None:
     print(f"  write Zarr/CSV/JSON                                          {t_wr:7.3f} s")
     print(f"  write with the four figures                                  {t_fig:7.3f} s")
     print(
-        f"  core: counts + detection, all thresholds      {t_core * 1e3:8.1f} ms  ({n_ours} avalanches)"
+        f"  core: counts + detection, all thresholds  {t_core * 1e3:8.1f} ms  ({n_ours} avalanches)"
     )
     print(
-        f"  baseline: plain NumPy counts + run scan        {t_base * 1e3:8.1f} ms  ({n_base} avalanches)"
+        f"  baseline: plain NumPy counts + run scan    {t_base * 1e3:8.1f} ms"
+        f"  ({n_base} avalanches)"
     )
     print(f"  speed-up of the core over the baseline        {t_base / t_core:8.1f} x")
 
