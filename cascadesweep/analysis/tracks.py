@@ -680,7 +680,8 @@ def plot_threshold_scan(result: TrackAnalysis) -> Any:
 
     cat, scan = result.catalogue, result.scan
     thr = scan["threshold"].values
-    fig, ax = plt.subplots(2, 2, figsize=(10, 8), constrained_layout=True)
+    fig, ax = plt.subplots(2, 2, figsize=(10, 8))
+    fig.subplots_adjust(left=0.08, right=0.97, bottom=0.07, top=0.92, hspace=0.3, wspace=0.25)
     hist = cat["turning_hist"].values.astype(float)
     edges = turning_bin_edges(hist.size)
     coarse = np.geomspace(max(edges[1], 1e-4), np.pi, 60)
@@ -738,7 +739,8 @@ def plot_distributions(result: TrackAnalysis) -> Any:
 
     thr = result.scan["threshold"].values
     picks = _pick(thr, 6, result.interval)
-    fig, ax = plt.subplots(2, 3, figsize=(14, 8), constrained_layout=True)
+    fig, ax = plt.subplots(2, 3, figsize=(14, 8))
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.95, hspace=0.3, wspace=0.28)
     colors = plt.get_cmap("viridis")(np.linspace(0, 0.9, max(len(picks), 1)))
     q = result.null_model["q"].values
     Q = result.null_model["Q"].values
@@ -818,9 +820,8 @@ def plot_leadership(result: TrackAnalysis, thresholds: Sequence[float] | None = 
         if thresholds is not None
         else _pick(thr, 4, result.interval)
     )
-    fig, axes = plt.subplots(
-        len(ks), 1, figsize=(9, 2.4 * len(ks)), squeeze=False, constrained_layout=True
-    )
+    fig, axes = plt.subplots(len(ks), 1, figsize=(9, 2.6 * len(ks)), squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.06, top=0.96, hspace=0.75)
     ind = np.arange(len(result.individuals))
     for a, k in zip(axes[:, 0], ks, strict=True):
         order = np.argsort(np.nan_to_num(lead["chi_null_mean"].values[k], nan=0))
@@ -861,7 +862,8 @@ def plot_leadership_vs_threshold(result: TrackAnalysis) -> Any:
 
     lead = result.leadership
     thr = lead["threshold"].values
-    fig, a = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    fig, a = plt.subplots(figsize=(8, 5))
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.93)
     chi = lead["chi"].values
     flagged = np.flatnonzero(lead["outside"].values.any(axis=0))
     with warnings.catch_warnings():
