@@ -166,6 +166,9 @@ def sweep_submit(
     tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
     no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    verify: bool = typer.Option(
+        False, "--verify", help="Check stored runs' checksums; recompute corrupted ones."
+    ),
 ) -> None:
     """Run every missing run of a sweep on Dask, store it, track it in MLflow."""
     from cascadesweep.sweep.cluster import open_client
@@ -182,7 +185,7 @@ def sweep_submit(
         typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
     try:
         with open_client(cfg, echo=lambda m: typer.echo(m, err=True)) as client:
-            report = run_sweep(cfg, client, progress=not no_progress)
+            report = run_sweep(cfg, client, progress=not no_progress, verify=verify)
     except SweepInterrupted as exc:
         typer.secho(str(exc), err=True, fg=typer.colors.YELLOW)
         raise typer.Exit(130) from None
@@ -335,7 +338,7 @@ def tracks_analyse(
     window: int = typer.Option(7, "--window", help="Savitzky-Golay window (frames, odd)."),
     order: int = typer.Option(3, "--order", help="Savitzky-Golay polynomial order."),
     min_speed: float | None = typer.Option(
-        None, "--min-speed", help="Do not count turns below this speed (units per second)."
+        None, "--min-speed", help="Do not count turns below this speed (units/s; per frame without fps)."
     ),
     min_duration: int = typer.Option(
         5, "--min-duration", help="Leadership: avalanches longer than this many frames."

@@ -105,7 +105,7 @@ def start(
     return proc
 
 
-def stop(proc: subprocess.Popen[Any], sig_kill: bool = False, timeout: float = 15) -> None:
+def stop(proc: subprocess.Popen[Any], sig_kill: bool = False, timeout: float = 5) -> None:
     """Stop a process we started, and its children, by PID."""
     with contextlib.suppress(psutil.NoSuchProcess):
         parent = psutil.Process(proc.pid)
@@ -147,8 +147,8 @@ def worker_cmd(port: int, name: str) -> list[str]:
         name,
         "--dashboard-address",
         ":0",
-        "--listen-address",
-        f"tcp://{HOST}:0",
+        "--host",
+        HOST,
     ]
 
 

@@ -113,6 +113,7 @@ def run_sweep(
     tracker: SweepTracker | None = None,
     progress: bool = True,
     echo: Callable[[str], None] | None = None,
+    verify: bool = False,
 ) -> SweepReport:
     """Compute every missing run of a sweep on ``client``'s cluster.
 
@@ -129,6 +130,9 @@ def run_sweep(
         Show a progress bar on stderr.
     echo
         Where one-line notes go (stderr by default).
+    verify
+        Check every stored run's checksums first; corrupted runs are dropped
+        and recomputed (groups without a valid marker always are).
 
     Returns
     -------
@@ -150,6 +154,13 @@ def run_sweep(
     store.ensure()
     tracker = tracker if tracker is not None else SweepTracker(cfg, echo=say)
     summaries = store.summaries()
+    if verify:
+        bad = sorted(k for k in summaries if not store.verify_run(k))
+        for key in bad:
+            store.invalidate(key)
+            del summaries[key]
+        if bad:
+            say(f"{len(bad)} stored runs failed their checksums and will be recomputed")
     specs = plan_runs(cfg, summaries)
     report = SweepReport(name=cfg.name)
     report.already_done = sum(1 for s in specs if s.key in summaries)

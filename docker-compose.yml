@@ -1,0 +1,120 @@
+# A lab-server deployment of the sweep service:
+#   docker-compose up -d --scale worker=4          # scheduler, workers, MLflow + PostgreSQL
+#   docker-compose run --rm submit                 # submit configs/quickstart.yaml to them
+#   MLflow UI http://127.0.0.1:5000, Dask dashboard http://127.0.0.1:8787
+# Every published port is bound to 127.0.0.1 (reach it from elsewhere via an SSH tunnel).
+# Services reach each other by name (scheduler:8786, mlflow:5000); MLflow's --allowed-hosts
+# lists those names. The sweep store lives in the `data` volume at /data, mounted at the same
+# path in the workers and the client. The processes are the ones the integration tests start
+# (`dask scheduler`, `dask worker --nthreads 1`, `mlflow server`).
+
+x-project-image: &project-image
+  image: cascadesweep:latest
+  build:
+    context: .
+    dockerfile: Dockerfile
+
+services:
+  postgres:
+    image: postgres:16-alpine
+    environment:
+      POSTGRES_USER: mlflow
+      POSTGRES_PASSWORD: ${MLFLOW_DB_PASSWORD:-mlflow}
+      POSTGRES_DB: mlflow
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U mlflow -d mlflow"]
+      interval: 5s
+      timeout: 5s
+      retries: 20
+    restart: unless-stopped
+
+  mlflow:
+    <<: *project-image
+    command:
+      - mlflow
+      - server
+      - --host
+      - 0.0.0.0
+      - --port
+      - "5000"
+      - --workers
+      - "2"
+      - --backend-store-uri
+      - postgresql://mlflow:${MLFLOW_DB_PASSWORD:-mlflow}@postgres:5432/mlflow
+      - --artifacts-destination
+      - /mlartifacts
+      - --allowed-hosts
+      - mlflow,mlflow:5000,localhost,localhost:5000,127.0.0.1,127.0.0.1:5000
+    ports:
+      - "127.0.0.1:5000:5000"
+    volumes:
+      - mlartifacts:/mlartifacts
+    depends_on:
+      postgres:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:5000/health')"]
+      interval: 5s
+      timeout: 5s
+      retries: 30
+    restart: unless-stopped
+
+  scheduler:
+    <<: *project-image
+    command:
+      - dask
+      - scheduler
+      - --host
+      - 0.0.0.0
+      - --port
+      - "8786"
+      - --dashboard-address
+      - ":8787"
+    ports:
+      - "127.0.0.1:8786:8786"
+      - "127.0.0.1:8787:8787"
+    restart: unless-stopped
+
+  worker:
+    <<: *project-image
+    command:
+      - dask
+      - worker
+      - tcp://scheduler:8786
+      - --nthreads
+      - "1"
+    volumes:
+      - data:/data
+    depends_on:
+      - scheduler
+    deploy:
+      replicas: 2
+    restart: unless-stopped
+
+  submit:
+    <<: *project-image
+    profiles: ["submit"]
+    command:
+      - cascadesweep
+      - submit
+      - /configs/quickstart.yaml
+      - --scheduler
+      - tcp://scheduler:8786
+      - --tracking-uri
+      - http://mlflow:5000
+      - --no-progress
+    volumes:
+      - data:/data
+      - ./configs:/configs:ro
+    depends_on:
+      scheduler:
+        condition: service_started
+      mlflow:
+        condition: service_healthy
+
+volumes:
+  data:
+  pgdata:
+  mlartifacts:

@@ -1,0 +1,261 @@
+"""The sweep service end to end on real Dask and MLflow processes on 127.0.0.1.
+
+"Byte for byte" here means: every array chunk and array metadata file of a run
+group is identical, and the group's zarr.json is identical once the two timing
+attributes (kernel_seconds, particle_updates_per_second) are removed; see
+``sweep_helpers.assert_same_run``. Reference stores are computed serially in
+the test process, without Dask.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+import xarray as xr
+from sweep_helpers import (
+    BIN,
+    assert_same_run,
+    cli,
+    free_port,
+    mlflow_search,
+    reference_store,
+    rest_metrics,
+    rest_tags,
+    running,
+    scheduler_cmd,
+    stop,
+    stored_keys,
+    wait_for_port,
+    wait_workers,
+    worker_cmd,
+    write_sweep,
+)
+
+from cascadesweep.sweep.cluster import open_client
+from cascadesweep.sweep.config import load_sweep
+from cascadesweep.sweep.plan import plan_runs
+from cascadesweep.sweep.runner import run_sweep
+from cascadesweep.sweep.store import RunStore
+
+pytestmark = pytest.mark.integration
+
+# Heavier runs (about 0.3-1 s each) so that faults land mid-sweep.
+FAULT_MODEL = {"perturbations": 60, "warmup": 500, "trace_frames": 100, "sample_every": 50}
+
+
+def _counts_from_catalogues(store_dir: Path, keys, value: float) -> int:
+    """Avalanches at threshold ``value`` over runs, read with xarray alone (an oracle)."""
+    total = 0
+    for key in keys:
+        with xr.open_zarr(store_dir / "runs" / key, consolidated=False) as ds:
+            total += int(np.isclose(ds["threshold"].values, value, atol=1e-12).sum())
+    return total
+
+
+@pytest.fixture(scope="module")
+def fault_reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fault-ref")
+    cfg = load_sweep(write_sweep(d, name="faulty", model=FAULT_MODEL))
+    return reference_store(cfg, d / "ref.zarr")
+
+
+def _assert_store_equals(store_dir: Path, ref_dir: Path, cfg) -> None:
+    keys = sorted(s.key for s in plan_runs(cfg))
+    assert stored_keys(store_dir) == keys  # every key once, nothing else
+    assert RunStore(store_dir).complete_keys() == set(keys)
+    for key in keys:
+        assert_same_run(store_dir, ref_dir, key)
+
+
+def test_local_cluster_sweep_end_to_end(tmp_path):
+    from mlflow import MlflowClient
+
+    cfg = load_sweep(write_sweep(tmp_path))
+    notes: list[str] = []
+    with open_client(cfg, echo=notes.append) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        report = run_sweep(cfg, client, progress=False, echo=notes.append)
+        again = run_sweep(cfg, client, progress=False, echo=notes.append)
+    assert again.computed == [] and again.already_done == 12  # re-submitting computes nothing
+    assert any("dashboard http://127.0.0.1:" in n for n in notes)
+    specs = plan_runs(cfg)
+    assert len(specs) == 12 and sorted(report.computed) == sorted(s.key for s in specs)
+    store_dir = Path(cfg.store)
+    assert stored_keys(store_dir) == sorted(s.key for s in specs)
+    ref = reference_store(cfg, tmp_path / "ref.zarr")
+    for spec in specs:
+        assert_same_run(store_dir, ref, spec.key)
+
+    client = MlflowClient(cfg.tracking_uri)
+    exp = client.get_experiment_by_name("tiny")
+    runs = client.search_runs([exp.experiment_id])
+    parent = [r for r in runs if r.data.tags.get("cascadesweep.role") == "sweep"]
+    cells = [r for r in runs if r.data.tags.get("cascadesweep.role") == "cell"]
+    assert len(parent) == 1 and parent[0].info.status == "FINISHED"
+    assert len(cells) == 2 * 2 * 2
+    for run in cells:
+        L, eta = int(run.data.params["L"]), float(run.data.params["eta"])
+        keys = [s.key for s in specs if s.cell["L"] == L and s.cell["eta"] == eta]
+        value = float(run.data.params["threshold_rad"])
+        assert run.data.metrics["runs_done"] == 3
+        assert run.data.metrics["avalanches"] == _counts_from_catalogues(store_dir, keys, value)
+        assert run.data.metrics["particle_updates_per_second"] > 0
+        assert run.info.status == "FINISHED"
+    assert parent[0].data.metrics["runs_done"] == 12
+
+
+def test_external_scheduler_and_mlflow_server(tmp_path, dask_scheduler, mlflow_server):
+    path = write_sweep(tmp_path, name="remote")
+    proc = cli(
+        "submit", str(path), "--scheduler", dask_scheduler, "--tracking-uri", mlflow_server,
+        "--no-progress",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "12/12 runs stored (12 computed now)" in proc.stdout
+    assert f"scheduler {dask_scheduler}; dashboard" in proc.stderr
+    cfg = load_sweep(path)
+    runs = mlflow_search(mlflow_server, "remote")
+    roles = [rest_tags(r).get("cascadesweep.role") for r in runs]
+    assert roles.count("sweep") == 1 and roles.count("cell") == 8
+    for run in runs:
+        if rest_tags(run).get("cascadesweep.role") == "cell":
+            assert rest_metrics(run)["runs_done"] == 3
+            assert run["info"]["status"] == "FINISHED"
+    assert len(RunStore(cfg.store).complete_keys()) == 12
+    # status table
+    status = cli("status", str(path))
+    assert status.returncode == 0 and "runs: 12/12 complete" in status.stdout
+    assert status.stdout.count("3/3") == 8
+
+
+def test_killing_a_worker_mid_sweep(tmp_path, fault_reference):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    port = free_port()
+    path = write_sweep(tmp_path, name="faulty", model=FAULT_MODEL, retries=2)
+    cfg = load_sweep(path)
+    with running(scheduler_cmd(port), logs / "s.log") as sched:
+        wait_for_port(port, sched)
+        with running(worker_cmd(port, "a"), logs / "a.log") as victim:
+            with running(worker_cmd(port, "b"), logs / "b.log"):
+                wait_workers(port, 2)
+                client_proc = subprocess.Popen(
+                    [str(BIN / "cascadesweep"), "submit", str(path), "--scheduler",
+                     f"tcp://127.0.0.1:{port}", "--no-track", "--no-progress"],
+                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                )  # fmt: skip
+                store = RunStore(cfg.store)
+                deadline = time.monotonic() + 120
+                while time.monotonic() < deadline and len(store.complete_keys()) < 2:
+                    time.sleep(0.02)
+                n_before = len(store.complete_keys())
+                # kill -9 the whole worker (nanny and its worker process)
+                tree = [psutil.Process(victim.pid), *psutil.Process(victim.pid).children(True)]
+                for p in tree:
+                    p.send_signal(signal.SIGKILL)
+                out, err = client_proc.communicate(timeout=300)
+                stop(victim)
+    assert 2 <= n_before < 12, "the worker was not killed mid-sweep"
+    assert client_proc.returncode == 0, err
+    _assert_store_equals(Path(cfg.store), fault_reference, cfg)
+
+
+def test_interrupted_client_resumes_without_recomputing(tmp_path, dask_scheduler, fault_reference):
+    path = write_sweep(tmp_path, name="faulty", model=FAULT_MODEL)
+    cfg = load_sweep(path)
+    args = [str(BIN / "cascadesweep"), "submit", str(path), "--scheduler", dask_scheduler,
+            "--no-track", "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    store = RunStore(cfg.store)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(store.complete_keys()) < 3:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "submit the same file again to resume" in err
+    time.sleep(1.0)  # let tasks already running on the workers finish their atomic writes
+    done = store.complete_keys()
+    assert 3 <= len(done) < 12, "the client was not interrupted mid-sweep"
+    marks = {k: os.stat(Path(cfg.store) / "complete" / k / "zarr.json") for k in done}
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    for key, st in marks.items():
+        now = os.stat(Path(cfg.store) / "complete" / key / "zarr.json")
+        assert (now.st_ino, now.st_mtime_ns) == (st.st_ino, st.st_mtime_ns), key
+    computed = int(again.stdout.split("(")[1].split(" computed")[0])
+    assert computed <= 12 - len(done)
+    _assert_store_equals(Path(cfg.store), fault_reference, cfg)
+
+
+def test_torn_and_corrupted_groups_are_recomputed_never_read(
+    tmp_path, dask_scheduler, fault_reference
+):
+    path = write_sweep(tmp_path, name="faulty", model=FAULT_MODEL)
+    cfg = load_sweep(path)
+    store_dir = Path(cfg.store)
+    shutil.copytree(fault_reference, store_dir)
+    keys = sorted(s.key for s in plan_runs(cfg))
+    torn, corrupt = keys[0], keys[1]
+    # torn: the marker never landed and a chunk is short (a crashed object-store upload)
+    shutil.rmtree(store_dir / "complete" / torn)
+    chunk = store_dir / "runs" / torn / "size" / "c" / "0"
+    chunk.write_bytes(chunk.read_bytes()[:-1])
+    # corrupted after completion: same size, flipped byte
+    chunk = store_dir / "runs" / corrupt / "turning_hist" / "c" / "0"
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0x55
+    chunk.write_bytes(bytes(data))
+    store = RunStore(store_dir)
+    assert torn not in store.complete_keys()
+    with pytest.raises(Exception, match="checksums"):
+        store.open_run(corrupt)
+    table, _ = store.load_catalogue(sorted(store.complete_keys() - {corrupt}))
+    assert set(table["run_key"].values.tolist()) == set(keys) - {torn, corrupt}
+    proc = cli(
+        "submit", str(path), "--scheduler", dask_scheduler, "--no-track", "--no-progress",
+        "--verify",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "(2 computed now)" in proc.stdout
+    _assert_store_equals(store_dir, fault_reference, cfg)
+
+
+def test_tracking_down_then_caught_up(tmp_path, dask_scheduler, mlflow_server):
+    dead = f"http://127.0.0.1:{free_port()}"
+    path = write_sweep(tmp_path, name="offline")
+    proc = cli("submit", str(path), "--scheduler", dask_scheduler, "--tracking-uri", dead,
+               "--no-progress")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "12/12 runs stored" in proc.stdout
+    assert "tracking disabled" in proc.stderr and "cascadesweep track" in proc.stderr
+    track = cli("track", str(path), "--tracking-uri", mlflow_server)
+    assert track.returncode == 0, track.stderr
+    runs = mlflow_search(mlflow_server, "offline")
+    cells = [r for r in runs if rest_tags(r).get("cascadesweep.role") == "cell"]
+    assert len(cells) == 8
+    cfg = load_sweep(path)
+    specs = plan_runs(cfg)
+    for run in cells:
+        tags = rest_tags(run)
+        L = int(tags["cascadesweep.cell"].split(",")[0].split("=")[1])
+        eta = float(tags["cascadesweep.cell"].split(",")[1].split("=")[1])
+        rule = tags["cascadesweep.cell"].split("rule=")[1]
+        value = 1.4 if rule == "abs1.4" else 2.5 * math.pi * eta
+        keys = [s.key for s in specs if s.cell["L"] == L and s.cell["eta"] == eta]
+        assert rest_metrics(run)["runs_done"] == 3
+        assert rest_metrics(run)["avalanches"] == _counts_from_catalogues(
+            Path(cfg.store), keys, value
+        )
+    # the tracking server down for `track` itself is a clear error
+    down = cli("track", str(path), "--tracking-uri", dead)
+    assert down.returncode == 2 and "unreachable" in down.stderr
