@@ -338,7 +338,7 @@ def tracks_analyse(
     window: int = typer.Option(7, "--window", help="Savitzky-Golay window (frames, odd)."),
     order: int = typer.Option(3, "--order", help="Savitzky-Golay polynomial order."),
     min_speed: float | None = typer.Option(
-        None, "--min-speed", help="Do not count turns below this speed (units/s; per frame without fps)."
+        None, "--min-speed", help="Count no turn below this speed (units/s; per frame if no fps)."
     ),
     min_duration: int = typer.Option(
         5, "--min-duration", help="Leadership: avalanches longer than this many frames."
