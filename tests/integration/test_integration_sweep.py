@@ -162,7 +162,7 @@ def test_killing_a_worker_mid_sweep(tmp_path, fault_reference):
                 tree = [psutil.Process(victim.pid), *psutil.Process(victim.pid).children(True)]
                 for p in tree:
                     p.send_signal(signal.SIGKILL)
-                out, err = client_proc.communicate(timeout=300)
+                _out, err = client_proc.communicate(timeout=300)
                 stop(victim)
     assert 2 <= n_before < 12, "the worker was not killed mid-sweep"
     assert client_proc.returncode == 0, err
@@ -180,7 +180,7 @@ def test_interrupted_client_resumes_without_recomputing(tmp_path, dask_scheduler
     while time.monotonic() < deadline and len(store.complete_keys()) < 3:
         time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    _out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "submit the same file again to resume" in err
     time.sleep(1.0)  # let tasks already running on the workers finish their atomic writes
