@@ -28,6 +28,7 @@ from cascadesweep.analysis.tracks import (
     analyse_tracks,
     detect_track_avalanches,
     fit_track_exponents,
+    run_tracks_analyse,
     write_track_analysis,
 )
 from cascadesweep.io import make_trajectories
@@ -102,6 +103,14 @@ def main() -> None:
 
     t_wr, _ = median_time(lambda: write(False), args.repeats)
     t_fig, _ = median_time(lambda: write(True), max(1, args.repeats - 1))
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        np.save(tmp / "school.npy", pos)
+        t0 = time.perf_counter()
+        run_tracks_analyse([tmp / "school.npy"], tmp / "out", settings=settings, fps=20)
+        t_cmd = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(tmp)
     phi = np.ascontiguousarray(result.phi.values)
     thr_arr = np.asarray(thr)
     t_core, _ = median_time(lambda: detect_track_avalanches(phi, thr_arr, membership=False), 5)
@@ -120,6 +129,7 @@ def main() -> None:
         f"  pipeline total (analysis + exponents)                        {t_an + t_ex:7.3f} s"
         f"   target 10 s: {'OK' if t_an + t_ex <= 10 else 'OVER'}"
     )
+    print(f"  command end to end (n_boot=50, figures, MLflow sqlite), once  {t_cmd:7.3f} s")
     print(f"  write Zarr/CSV/JSON                                          {t_wr:7.3f} s")
     print(f"  write with the four figures                                  {t_fig:7.3f} s")
     print(
