@@ -43,7 +43,7 @@ _MARGIN_MIN = 0.5  # ... or this far, when the well-sampled orders are few
 _WIDTH = 2.5  # and spans this much q, capped where moments rest on < _MIN_NEFF avalanches
 _MIN_WIDTH = 0.5  # narrowest q range fitted
 _Z_FLAG = 3.0
-_MIN_NEFF = 50  # effective avalanches behind the top moment: bias of log <s^q> ~ 1/(2 n_eff)
+_MIN_NEFF = 100  # effective avalanches behind the top moment: bias of log <s^q> ~ 1/(2 n_eff)
 _MIN_EFFECT = 0.05  # smallest D or tau - 1 called scale-free, besides 3 standard deviations
 
 
@@ -291,7 +291,7 @@ def fit_moment_scaling(
         ``(q_min, q_max)`` of the linear fit of ``sigma(q)``, or ``"auto"``:
         iterate ``q_min = tau - 1 + 1``, ``q_max = q_min + 2.5`` from a first fit
         on ``[1, 3.5]``, with ``q_max`` capped at the largest order whose
-        moment rests on at least 50 effective avalanches at every size (if
+        moment rests on at least 100 effective avalanches at every size (if
         that leaves less than 0.5 of ``q``, ``q_min = tau - 1 + 0.5``).
     n_boot
         Bootstrap replicates (ignored when ``weights`` is given).

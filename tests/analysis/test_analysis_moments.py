@@ -61,7 +61,8 @@ def test_truncated_power_law_exponents_recovered(tau, D, z, Ls, n_per_run):
 
 def test_branching_process_mean_field_exponents():
     # Poisson(1 - 1/L) offspring: tau_s = 3/2, D = 2, tau_t = 2, z = 1; corrections O(1/L)
-    smp = branching_process([16, 32, 64, 128, 256], D=2.0, n_runs=10, n_per_run=4000, seed=11)
+    # to the scaling forms (t_c ~ L is short) get an allowance of 0.05 (sizes) / 0.1
+    smp = branching_process([16, 32, 64, 128], D=2.0, n_runs=10, n_per_run=20000, seed=11)
     rs = fit_moment_scaling(smp.size, smp.L, smp.run, n_boot=100)
     rt = fit_moment_scaling(smp.duration, smp.L, smp.run, n_boot=100, quantity="duration")
     assert _close(rs.tau, rs.tau_err, 1.5, 0.05), (rs.tau, rs.tau_err)

@@ -1,0 +1,154 @@
+"""Benchmark of the scaling analysis (issue 4): moment analysis and one collapse fit with errors.
+
+Target: moment analysis with 200 bootstrap resamples over 10^7 avalanches
+spread over 6 sizes, and one collapse fit with bootstrap errors, each within
+30 s. Baselines measured in the same run:
+
+* moments: a naive run bootstrap that rebuilds each resample from the raw
+  avalanches and takes the powers again (timed on a few replicates, scaled
+  to 200);
+* collapse: the paper's objective evaluated by fitting fresh splines to the
+  rescaled curves at every trial point, against the translated cached
+  splines the engine uses.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_analysis.py [--avalanches 10000000] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from cascadesweep.analysis.collapse import (
+    _curves_from,
+    _prepare,
+    _rescale,
+    collapse_ccdfs,
+    collapse_objective,
+)
+from cascadesweep.analysis.moments import DEFAULT_Q, fit_moment_scaling
+from cascadesweep.analysis.synthetic import truncated_power_law
+
+L_VALUES = [16, 32, 64, 128, 256, 512]
+
+
+def _median_time(fn, repeats: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def _naive_bootstrap_replicate(size, L, run, rng) -> np.ndarray:
+    logs = []
+    for x in np.unique(L):
+        runs = np.unique(run[L == x])
+        pick = rng.choice(runs, runs.size, replace=True)
+        s = np.concatenate([size[run == r] for r in pick]).astype(np.float64)
+        logs.append([np.log(np.mean(s**q)) for q in DEFAULT_Q])
+    return np.array(logs)
+
+
+def _naive_objective(cv, tau, c, n_interp=10):
+    X, Y = _rescale(cv, tau, c)
+    lo, hi = max(x[0] for x in X), min(x[-1] for x in X)
+    grid = np.linspace(lo, hi, n_interp)
+    vals = np.array([make_interp_spline(x, y, k=2)(grid) for x, y in zip(X, Y, strict=True)])
+    return float(vals.var(axis=0).sum())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--avalanches", type=int, default=10_000_000)
+    ap.add_argument("--runs-per-size", type=int, default=50)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--collapse-boot", type=int, default=100)
+    args = ap.parse_args()
+
+    per_run = args.avalanches // (len(L_VALUES) * args.runs_per_size)
+    t0 = time.perf_counter()
+    smp = truncated_power_law(
+        L_VALUES,
+        tau_s=1.5,
+        D=2.0,
+        z=1.0,
+        n_runs=args.runs_per_size,
+        n_per_run=per_run,
+        seed=1,
+        rounding="rint",
+    )
+    n = smp.size.size
+    print(
+        f"catalogue: {n:,} avalanches, {len(L_VALUES)} sizes x {args.runs_per_size} runs "
+        f"(generated in {time.perf_counter() - t0:.1f} s)"
+    )
+
+    # -- moment analysis, 200 bootstrap resamples -------------------------------------------
+    t_mom, res = _median_time(
+        lambda: fit_moment_scaling(smp.size, smp.L, smp.run, n_boot=200), args.repeats
+    )
+    rng = np.random.default_rng(0)
+    n_naive = 2
+    t1 = time.perf_counter()
+    for _ in range(n_naive):
+        _naive_bootstrap_replicate(smp.size, smp.L, smp.run, rng)
+    t_naive = (time.perf_counter() - t1) / n_naive * 200
+    print(
+        f"moment analysis (size, {DEFAULT_Q.size} orders, 200 resamples, sensitivity): "
+        f"median {t_mom:.2f} s over {args.repeats} repeats  [target 30 s]"
+    )
+    print(
+        f"  D = {res.slope:.4f} +- {res.slope_err:.4f} (truth 2), "
+        f"tau_s = {res.tau:.4f} +- {res.tau_err:.4f} (truth 1.5), q range {res.q_range}"
+    )
+    print(
+        f"  naive run bootstrap (resample raw avalanches, recompute powers): "
+        f"{t_naive:.1f} s for 200 (from {n_naive}); speed-up x{t_naive / t_mom:.1f}"
+    )
+
+    # -- one collapse fit with bootstrap errors ------------------------------------------------
+    # sizes floor(x): the ccdfs are exactly the scaling form at integers (a perfect collapse)
+    exact = truncated_power_law(
+        L_VALUES, tau_s=1.5, D=2.0, z=None, n_runs=args.runs_per_size, n_per_run=per_run, seed=2
+    )
+    Ls = np.unique(exact.L)
+    curves = [exact.size[exact.L == x] for x in Ls]
+    runs = [exact.run[exact.L == x] for x in Ls]
+    t_col, col = _median_time(
+        lambda: collapse_ccdfs(curves, Ls, runs, n_boot=args.collapse_boot, seed=1),
+        max(1, args.repeats - 1),
+    )
+    print(
+        f"collapse fit ({len(Ls)} curves, multistart, {args.collapse_boot} bootstrap refits): "
+        f"median {t_col:.2f} s  [target 30 s]"
+    )
+    print(
+        f"  tau = {col.tau:.4f} +- {col.tau_err:.4f}, D = {col.exponent:.4f} +- "
+        f"{col.exponent_err:.4f}, quality {col.quality:.2f}"
+    )
+    lam, data, _, _ = _prepare(curves, Ls, runs, 40, 10, None)
+    cv = _curves_from(lam, data, None)
+    pts = [(1.4 + 0.01 * i, 1.8 + 0.004 * i) for i in range(100)]
+    t2 = time.perf_counter()
+    fast = [collapse_objective(cv, a, b) for a, b in pts]
+    t_fast = (time.perf_counter() - t2) / len(pts)
+    t3 = time.perf_counter()
+    slow = [_naive_objective(cv, a, b) for a, b in pts]
+    t_slow = (time.perf_counter() - t3) / len(pts)
+    agree = np.allclose(fast, slow, rtol=1e-6, atol=1e-12)
+    print(
+        f"  objective: {t_fast * 1e6:.0f} us (translated cached splines) vs "
+        f"{t_slow * 1e6:.0f} us (fresh splines): x{t_slow / t_fast:.1f}, values agree: {agree}"
+    )
+
+
+if __name__ == "__main__":
+    main()
