@@ -233,16 +233,33 @@ def stack_runs(
 ) -> xr.Dataset:
     """Stack per-run variables (histogram, counts, polarization) along a ``run`` dimension.
 
-    ``run_coords`` found in the attrs become coordinates on ``run``. Runs must
-    share their thresholds' count for ``n_avalanches`` / ``dropped`` to align.
+    ``run_coords`` found in the attrs become coordinates on ``run``. Runs with
+    fewer thresholds than others are padded: ``run_threshold_value`` with NaN,
+    ``n_avalanches`` and ``dropped`` with -1.
     """
     if not catalogues:
         raise CatalogueError("no catalogues to stack")
-    names = ("turning_hist", "n_avalanches", "dropped", "polarization_mean")
+    n_thr = max(int(ds.sizes.get("threshold_index", 0)) for ds in catalogues)
+
+    def padded(ds: xr.Dataset, name: str, fill: float) -> np.ndarray:
+        values = np.asarray(ds[name].values)
+        out = np.full(n_thr, fill, dtype=values.dtype if fill != -1 else np.int64)
+        out[: values.shape[0]] = values
+        return out
+
     parts = []
     for ds in catalogues:
-        part = ds[[v for v in names if v in ds.data_vars]].drop_vars(
-            "threshold_value", errors="ignore"
+        part = xr.Dataset(
+            {
+                "turning_hist": ds["turning_hist"],
+                "polarization_mean": ds["polarization_mean"],
+                "n_avalanches": ("threshold_index", padded(ds, "n_avalanches", -1)),
+                "dropped": ("threshold_index", padded(ds, "dropped", -1)),
+                "run_threshold_value": (
+                    "threshold_index",
+                    padded(ds, "threshold_value", np.nan),
+                ),
+            }
         )
         part = part.expand_dims("run").assign_coords(
             {name: ("run", [ds.attrs[name]]) for name in run_coords if name in ds.attrs}
