@@ -262,9 +262,6 @@ class Simulation:
         self._cfg_f[vicsek.F_SKIN] = self._skin
         self._thr_chord = 2.0 * np.sin(thresholds / 2.0)
         self._edge_chord = 2.0 * np.sin(turning_bin_edges(N_TURNING_BINS) / 2.0)
-        grid = np.arange(vicsek.CHORD_TABLE_SIZE) * (2.0 / vicsek.CHORD_TABLE_SIZE)
-        table = np.searchsorted(self._edge_chord, grid, side="right") - 1
-        self._chord_table = np.clip(table, 0, N_TURNING_BINS - 1).astype(np.int64)
 
         # initial condition: uniform positions and headings (rng stream 1)
         L = float(params.L)
@@ -294,7 +291,7 @@ class Simulation:
     def _alloc_work(self) -> None:
         n = self.params.n_particles
         k = self.thresholds.shape[0]
-        self._scratch_f = np.zeros((3, n), np.float64)
+        self._scratch_f = np.zeros((4, n), np.float64)
         self._bits = np.zeros(n, np.uint64)
         self._leader_flag = np.zeros(n, np.uint8)
         self._rec_buf = np.zeros((k, _RECORD_BLOCK, 5), np.int64)
@@ -395,7 +392,7 @@ class Simulation:
                 self.x, self.y, self.c, self.s, self.ids, self.cell_start,
                 self._scratch_f, self._bits, self._leader_flag,
                 self.istate, self.fstate, self._cfg_i, self._cfg_f,
-                self._thr_chord, self._edge_chord, self._chord_table,
+                self._thr_chord, self._edge_chord,
                 self.hist, self.counts, self.prev_counts,
                 self.det_state, self._rec_buf, self._n_rec, self.dropped,
                 self.trace, self._sample_buf, n_steps - taken,

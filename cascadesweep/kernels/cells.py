@@ -8,14 +8,14 @@ Cells
     Three horizontally adjacent cells of a row are one contiguous slice, so the
     3 x 3 stencil of a cell is at most 6 slices, returned sorted by slot.
 
-Verlet lists
-    ``nb[nb_start[i] : nb_start[i + 1]]`` holds every slot ``j`` (``i``
-    itself included) within ``r_list`` of ``i`` by the minimum image, in
-    ascending slot order. Built with ``r_list = R + skin`` they stay valid for
-    every step until the particles have moved ``skin / 2`` each. Because the
-    lists are ascending, summing over the entries that pass ``d <= R`` adds the
-    true neighbours in ascending slot order whatever the list radius, which
-    makes results independent of when lists were built.
+Verlet lists (half lists)
+    ``nb[nb_start[i] : nb_start[i + 1]]`` holds every slot ``j > i`` within
+    ``r_list`` of ``i`` by the minimum image, in ascending slot order. Built
+    with ``r_list = R + skin`` they stay valid for every step until the
+    particles have moved ``skin / 2`` each. Walking ``i`` upwards and adding
+    each pair that passes ``d <= R`` to both ends adds the neighbours of every
+    particle in ascending slot order whatever the list radius, which makes the
+    results independent of when the lists were built.
 
 Minimum image
     ``dx = x[j] - x[i]`` folded once into [-L/2, L/2] (:func:`min_image`);
@@ -151,10 +151,10 @@ def sort_into_cells(x, y, c, s, ids, L, nc, cell_start):
 
 @njit(cache=True)
 def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb):
-    """Fill Verlet lists of radius ``r_list`` from a cell list.
+    """Fill half Verlet lists (``j > i`` only) of radius ``r_list`` from a cell list.
 
     ``cell_start`` may be stale by less than ``(cell side - r_list) / 2`` per
-    particle. Returns the number of entries, or ``-needed`` (a lower bound of
+    particle. Returns the number of entries, or ``-needed`` (an upper bound of
     the capacity required) when ``nb`` is too small; then the lists are invalid.
     """
     n = x.shape[0]
@@ -183,7 +183,7 @@ def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb):
             xi = x[i]
             yi = y[i]
             for r in range(nr):
-                for j in range(lo[r], hi[r]):
+                for j in range(max(lo[r], i + 1), hi[r]):
                     dx = min_image(x[j] - xi, L, half_L)
                     dy = min_image(y[j] - yi, L, half_L)
                     nb[pos] = j

@@ -75,7 +75,9 @@ CFG_F_SIZE = 7
 S_POL_SUM = 0
 FSTATE_SIZE = 1
 
-CHORD_TABLE_SIZE = 8192  # cells of the chord lookup table on [0, 2]
+# asin(h) = pi/2 - sqrt(1 - h) (A0 + A1 h + A2 h^2 + A3 h^3) to 7e-5 on [0, 1]
+# (Abramowitz & Stegun 4.4.45): a turn's bin estimate, exact after _turning_bin.
+_A0, _A1, _A2, _A3 = 1.5707288, -0.2121144, 0.0742610, -0.0187293
 
 _TWO_OVER_PI = 2.0 / math.pi
 _PIO2_HI = 1.5707963267948966  # nearest double to pi/2
@@ -153,19 +155,28 @@ def _is_perturbation(step, variant, warmup, every):
 
 
 @njit(cache=True, inline="always")
-def _turning_bin(chord, edge_chord, chord_table, n_bins):
-    m = int(chord * (CHORD_TABLE_SIZE / 2))
-    if m >= CHORD_TABLE_SIZE:
-        m = CHORD_TABLE_SIZE - 1
-    b = chord_table[m]
-    while b < n_bins - 1 and chord >= edge_chord[b + 1]:
-        b += 1
-    return b
+def _turning_bin(chord, approx, edge_chord, n_bins):
+    """Histogram bin of a turn from its chord, given an estimate within one bin.
+
+    ``approx`` is ``phi * n_bins / pi`` to within a fraction of a bin; two
+    exact comparisons with the bin edges' chords fix the last step.
+    """
+    b = int(approx)
+    b = 0 if b < 0 else b
+    b = n_bins - 1 if b > n_bins - 1 else b
+    b = b - 1 if chord < edge_chord[b] else b
+    b = b + 1 if chord >= edge_chord[b + 1] else b
+    return n_bins - 1 if b > n_bins - 1 else b
 
 
 @njit(cache=True, nogil=True)
 def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy):
-    """Pass 1: ``V_i`` of every follower into ``vx, vy`` (mode 0 none, 1 global, 2 short-range)."""
+    """Pass 1: ``V_i`` of every follower into ``vx, vy`` (mode 0 none, 1 global, 2 short-range).
+
+    Half lists: each pair is tested once, from its lower slot, and added to
+    both ends, so every particle's neighbours are summed in ascending slot
+    order (own term at its place), the same order a full list would give.
+    """
     n = x.shape[0]
     half_L = 0.5 * L
     cl = 0.0
@@ -174,19 +185,26 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mo
         cl = c[ls]
         sl = s[ls]
     for i in range(n):
+        vx[i] = 0.0
+        vy[i] = 0.0
+    for i in range(n):
         xi = x[i]
         yi = y[i]
-        ax = 0.0
-        ay = 0.0
+        ci = c[i]
+        si = s[i]
+        ax = vx[i] + ci
+        ay = vy[i] + si
         for e in range(nb_start[i], nb_start[i + 1]):
             j = nb[e]
             dx = min_image(x[j] - xi, L, half_L)
             dy = min_image(y[j] - yi, L, half_L)
             # a 0/1 factor, not a conditional add: compiles branch-free, and
-            # adding 0 * c[j] leaves the sum's bits unchanged
+            # adding 0 * c leaves a sum's bits unchanged
             m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
             ax += m * c[j]
             ay += m * s[j]
+            vx[j] += m * ci
+            vy[j] += m * si
         if mode != 0:
             if leader_flag[i]:
                 if weight != 1.0:  # already counted once among the neighbours
@@ -200,6 +218,22 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mo
 
 
 @njit(cache=True, nogil=True)
+def _leader_candidates(x, y, ls, L, r_list, cand):
+    """Slots within ``r_list`` of the leader (brute force, once per list build)."""
+    half_L = 0.5 * L
+    r2 = r_list * r_list
+    xl = x[ls]
+    yl = y[ls]
+    m = 0
+    for i in range(x.shape[0]):
+        dx = min_image(xl - x[i], L, half_L)
+        dy = min_image(yl - y[i], L, half_L)
+        cand[m] = i
+        m += 1 if dx * dx + dy * dy <= r2 else 0
+    return m
+
+
+@njit(cache=True, nogil=True)
 def _noise_bits(ids, key, bits):
     """Pass 2a: the noise uniform of every particle (as the bits of 1 + u)."""
     for i in range(ids.shape[0]):
@@ -207,8 +241,12 @@ def _noise_bits(ids, key, bits):
 
 
 @njit(cache=True, nogil=True)
-def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord):
-    """Pass 2b (branch-free, vectorisable): new headings, chords of the turns, moves."""
+def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord, approx):
+    """Pass 2b (branch-free, vectorisable): new headings, chords of the turns, moves.
+
+    ``chord[i] = |e(t+1) - e(t)| = 2 sin(phi / 2)``; ``approx[i]`` estimates
+    ``phi * bin_scale`` to within 2e-4 bin_scale.
+    """
     for i in range(x.shape[0]):
         ax = vx[i]
         ay = vy[i]
@@ -224,7 +262,11 @@ def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord):
         si = s[i]
         ddc = cnew - ci
         dds = snew - si
-        chord[i] = math.sqrt(ddc * ddc + dds * dds)
+        ch = math.sqrt(ddc * ddc + dds * dds)
+        chord[i] = ch
+        h = min(0.5 * ch, 1.0)
+        asin_h = 0.5 * math.pi - math.sqrt(1.0 - h) * (_A0 + h * (_A1 + h * (_A2 + h * _A3)))
+        approx[i] = 2.0 * asin_h * bin_scale
         xx = x[i] + v0 * ci
         yy = y[i] + v0 * si
         xx = xx + L if xx < 0.0 else xx
@@ -238,14 +280,14 @@ def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord):
 
 
 @njit(cache=True, inline="always")
-def _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, value):
+def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, value):
     """Set ``leader_flag[i] = value`` for every ``i`` that has the leader within R."""
     half_L = 0.5 * L
     xl = x[ls]
     yl = y[ls]
-    for e in range(nb_start[ls], nb_start[ls + 1]):
-        i = nb[e]
-        # the same arithmetic as follower i's own test of the leader in pass 1
+    for e in range(n_cand):
+        i = cand[e]
+        # the same squared distance as the pair test of pass 1 (folding is symmetric)
         dx = min_image(xl - x[i], L, half_L)
         dy = min_image(yl - y[i], L, half_L)
         if dx * dx + dy * dy <= R2:
@@ -269,7 +311,6 @@ def run_chunk(
     cfg_f,
     thr_chord,
     edge_chord,
-    chord_table,
     hist,
     counts,
     prev_counts,
@@ -295,14 +336,14 @@ def run_chunk(
         Particle id of each slot.
     cell_start : int64[nc * nc + 1]
         First slot of each cell at the last re-sort.
-    scratch_f : float64[3, N]; bits : uint64[N]; leader_flag : uint8[N]
+    scratch_f : float64[4, N]; bits : uint64[N]; leader_flag : uint8[N]
         Work space (contents irrelevant between calls; leader_flag all zero).
     istate, fstate, cfg_i, cfg_f
         Counters and configuration (slot constants ``I_*``, ``S_*``, ``C_*``, ``F_*``).
     thr_chord : float64[K]
         ``2 sin(phi_th / 2)`` of the thresholds, ascending.
-    edge_chord : float64[B + 1]; chord_table : int64[CHORD_TABLE_SIZE]
-        Chords ``2 sin(phi / 2)`` of the histogram edges and the lookup table.
+    edge_chord : float64[B + 1]
+        Chords ``2 sin(phi / 2)`` of the histogram's bin edges.
     hist : int64[B]
         Turning-angle histogram of the followers (recorded frames).
     counts, prev_counts : int64[K]
@@ -345,9 +386,13 @@ def run_chunk(
     vx = scratch_f[0]
     vy = scratch_f[1]
     chord = scratch_f[2]
+    approx = scratch_f[3]
+    bin_scale = n_bins / math.pi
     u1 = bits.view(np.float64)
     nb_start = np.zeros(n + 1, np.int64)
-    nb = np.empty(16 * n + 64, np.int32)
+    nb = np.empty(8 * n + 64, np.int32)
+    cand = np.empty(n, np.int64)
+    n_cand = 0
     lists_ok = False
 
     taken = 0
@@ -382,6 +427,8 @@ def run_chunk(
                 nb = np.empty(2 * (-got) + 64, np.int32)
                 got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb)
             lists_ok = True
+            if has_leader:
+                n_cand = _leader_candidates(x, y, istate[I_LEADER_SLOT], L, r_list, cand)
 
         # 1. leader perturbation
         ls = istate[I_LEADER_SLOT]
@@ -394,6 +441,7 @@ def run_chunk(
                         break
                 istate[I_LEADER_SLOT] = ls
                 istate[I_LEADER_ID] = new_id
+                n_cand = _leader_candidates(x, y, ls, L, r_list, cand)
             delta = perturbation_delta(seed, step, amplitude)
             sd = math.sin(delta)
             cd = math.cos(delta)
@@ -409,12 +457,12 @@ def run_chunk(
         if has_leader:
             cl = c[ls]
             sl = s[ls]
-            _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, 1)
+            _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 1)
         _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy)
         if has_leader:
-            _mark_leader_neighbours(x, y, nb_start, nb, ls, L, R2, leader_flag, 0)
+            _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 0)
         _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
-        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, chord)
+        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord, approx)
         if has_leader:  # the leader keeps its heading
             c[ls] = cl
             s[ls] = sl
@@ -436,7 +484,7 @@ def run_chunk(
                 else:
                     break
             if recording:
-                hist[_turning_bin(ch, edge_chord, chord_table, n_bins)] += 1
+                hist[_turning_bin(ch, approx[i], edge_chord, n_bins)] += 1
 
         if recording:
             if frame == 0 and warmup > 0:
