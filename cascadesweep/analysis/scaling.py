@@ -155,6 +155,10 @@ def fit_average_size(
     else:
         t_hi = float(t_max)
     used = filled & (t_mean >= t_min) & (t_mean <= t_hi)
+    if not filled.any():
+        raise AnalysisError(
+            f"<s>(t) fit: no duration bin holds >= {min_count} avalanches ({s.size} in all)"
+        )
     if used.sum() < 3:
         raise AnalysisError(
             f"<s>(t) fit needs at least 3 duration bins with >= {min_count} avalanches in "

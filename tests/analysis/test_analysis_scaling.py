@@ -82,6 +82,8 @@ def test_bad_input():
         fit_average_size(np.ones(3), np.ones(2))
     with pytest.raises(AnalysisError, match="at least 3 duration bins"):
         fit_average_size(np.full(100, 2), np.full(100, 2))
+    with pytest.raises(AnalysisError, match="no duration bin"):
+        fit_average_size(np.arange(1, 11), np.arange(1, 11))
     with pytest.raises(InputError, match="t_min"):
         fit_average_size(np.ones(3), np.ones(3), t_min=0.5)
     smp = truncated_power_law([8, 16, 32], n_runs=2, n_per_run=500, seed=1)
