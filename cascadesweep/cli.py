@@ -418,6 +418,34 @@ def tracks_analyse(
 # --- paper reproduction (issue 6) ------------------------------------------------------
 
 
+@app.command("report")
+def paper_report(
+    file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    out: str = typer.Option(..., "--out", help="Folder for the figures and summary.md."),
+    n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
+    collapse_boot: int = typer.Option(
+        50, "--collapse-boot", help="Bootstrap replicates of each collapse."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the bootstraps."),
+) -> None:
+    """Every figure of a sweep (PNG + PDF, paper panel labels) and a Markdown summary."""
+    from cascadesweep.analysis.report import build_report
+    from cascadesweep.errors import InputError
+    from cascadesweep.sweep.config import load_sweep
+
+    if n_boot < 2 or collapse_boot < 0:
+        raise InputError(
+            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
+        )
+    cfg = load_sweep(file)
+    result = build_report(
+        cfg, out, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed,
+        echo=lambda m: typer.echo(m, err=True),
+    )
+    typer.echo(f"{out}/summary.md: {len(result.figures)} figure files")
+
+
+
 def main() -> None:
     """Console-script entry point."""
     try:
