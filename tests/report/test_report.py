@@ -1,0 +1,72 @@
+"""The report on a small real store: every applicable section, figures as files, paper values."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from types import SimpleNamespace
+
+import pytest
+
+from cascadesweep.analysis.report import PAPER_TABLE_I, build_report
+from cascadesweep.model import NoiseFloorWarning, make_params, simulate
+from cascadesweep.sweep.plan import run_key
+from cascadesweep.sweep.store import RunStore
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    path = tmp_path_factory.mktemp("report") / "store.zarr"
+    st = RunStore(str(path))
+    specs = [
+        dict(variant="perturbed_leader", L=L, eta=0.2, seed=s) for L in (8, 10, 12) for s in (0, 1)
+    ]
+    specs += [dict(variant="fixed_leader", L=12, eta=0.2, seed=s) for s in (0, 1)]
+    specs += [
+        dict(variant="standard", L=8, eta=eta, seed=0, thresholds=(3.0,), threshold_factors=())
+        for eta in (0.1, 0.4, 0.8)
+    ]
+    for spec in specs:
+        spec.setdefault("threshold_factors", (2.5, 2.8))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NoiseFloorWarning)
+            p = make_params(steps=250 * 24, warmup=1000, trace_frames=1000, **spec)
+        key = run_key(p)
+        st.write_run(key, simulate(p, run_key=key))
+    return str(path)
+
+
+def test_report_writes_every_applicable_section(store, tmp_path):
+    cfg = SimpleNamespace(name="t", description="small", store=store)
+    res = build_report(cfg, tmp_path / "out", n_boot=20, collapse_boot=0)
+    md = (tmp_path / "out" / "summary.md").read_text()
+    for heading in ("Fig. 4a", "Fig. 4b", "Table I", "SF2"):
+        assert heading in md, heading
+    names = {p.name for p in res.figures}
+    for stem in (
+        "fig4a_turning_angles",
+        "fig4b_activity",
+        "sf2_order_parameter",
+        "fss_perturbed_leader_eta0.2_c2.5",
+    ):
+        assert {f"{stem}.png", f"{stem}.pdf"} <= names, stem
+        assert (tmp_path / "out" / f"{stem}.png").stat().st_size > 1000
+    numbers = json.loads((tmp_path / "out" / "summary.json").read_text())
+    (cut,) = numbers["turning_cutoff"]
+    # Fixed- and perturbed-leader tails separate beyond the noise edge 2 pi eta and
+    # near the paper's 2.4 pi eta; a broken histogram or estimator lands far away.
+    assert 2.0 < cut["factor"] < 2.9, cut
+    fss = {(r["eta"], r["rule"]) for r in numbers["finite_size_scaling"]}
+    assert fss == {(0.2, "c2.5"), (0.2, "c2.8")}
+    assert all(k in PAPER_TABLE_I for k in fss)
+    # The order parameter falls with the noise in the standard model.
+    pol = {r["eta"]: r["phi"] for r in numbers["order_parameter"] if r["variant"] == "standard"}
+    assert pol[0.1] > pol[0.4] > pol[0.8]
+
+
+def test_report_on_an_empty_store_is_a_clear_error(tmp_path):
+    from cascadesweep.errors import StoreError
+
+    cfg = SimpleNamespace(name="t", description="", store=str(tmp_path / "none.zarr"))
+    with pytest.raises(StoreError, match="no complete runs"):
+        build_report(cfg, tmp_path / "out")
