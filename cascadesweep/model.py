@@ -260,8 +260,8 @@ class Simulation:
         amp = params.perturb_amplitude
         self._cfg_f[vicsek.F_AMPLITUDE] = -1.0 if amp is None else amp
         self._cfg_f[vicsek.F_SKIN] = self._skin
-        self._thr_chord = 2.0 * np.sin(thresholds / 2.0)
-        self._edge_chord = 2.0 * np.sin(turning_bin_edges(N_TURNING_BINS) / 2.0)
+        self._thr_chord2 = (2.0 * np.sin(thresholds / 2.0)) ** 2
+        self._edge_chord2 = (2.0 * np.sin(turning_bin_edges(N_TURNING_BINS) / 2.0)) ** 2
 
         # initial condition: uniform positions and headings (rng stream 1)
         L = float(params.L)
@@ -392,7 +392,7 @@ class Simulation:
                 self.x, self.y, self.c, self.s, self.ids, self.cell_start,
                 self._scratch_f, self._bits, self._leader_flag,
                 self.istate, self.fstate, self._cfg_i, self._cfg_f,
-                self._thr_chord, self._edge_chord,
+                self._thr_chord2, self._edge_chord2,
                 self.hist, self.counts, self.prev_counts,
                 self.det_state, self._rec_buf, self._n_rec, self.dropped,
                 self.trace, self._sample_buf, n_steps - taken,

@@ -75,9 +75,10 @@ CFG_F_SIZE = 7
 S_POL_SUM = 0
 FSTATE_SIZE = 1
 
-# asin(h) = pi/2 - sqrt(1 - h) (A0 + A1 h + A2 h^2 + A3 h^3) to 7e-5 on [0, 1]
-# (Abramowitz & Stegun 4.4.45): a turn's bin estimate, exact after _turning_bin.
-_A0, _A1, _A2, _A3 = 1.5707288, -0.2121144, 0.0742610, -0.0187293
+# atan(t) ~ t (P1 + P3 t^2 + ... + P9 t^8) on [0, 1] to 1.3e-5 (least squares fit on
+# Chebyshev nodes): a turn's bin estimate, within 0.0083 bins of the true phi * B / pi.
+_P1, _P3, _P5, _P7, _P9 = 0.99987874, -0.33040552, 0.18041246, -0.08540795, 0.02093163
+_BIN_MARGIN = 0.02  # estimates this close to an edge are checked exactly
 
 _TWO_OVER_PI = 2.0 / math.pi
 _PIO2_HI = 1.5707963267948966  # nearest double to pi/2
@@ -155,17 +156,23 @@ def _is_perturbation(step, variant, warmup, every):
 
 
 @njit(cache=True, inline="always")
-def _turning_bin(chord, approx, edge_chord, n_bins):
-    """Histogram bin of a turn from its chord, given an estimate within one bin.
+def _turning_bin(chord2, approx, edge_chord2, n_bins):
+    """Histogram bin of a turn from its squared chord and an estimate of ``phi B / pi``.
 
-    ``approx`` is ``phi * n_bins / pi`` to within a fraction of a bin; two
-    exact comparisons with the bin edges' chords fix the last step.
+    The estimate is within 0.0083 bins; only where it lies within
+    ``_BIN_MARGIN`` of an edge is the bin settled by exact comparisons of the
+    squared chord with the edges' squared chords ``4 sin^2(edge / 2)``.
     """
     b = int(approx)
-    b = 0 if b < 0 else b
-    b = n_bins - 1 if b > n_bins - 1 else b
-    b = b - 1 if chord < edge_chord[b] else b
-    b = b + 1 if chord >= edge_chord[b + 1] else b
+    frac = approx - b
+    if frac < _BIN_MARGIN or frac > 1.0 - _BIN_MARGIN:
+        b = 0 if b < 0 else b
+        b = n_bins - 1 if b > n_bins - 1 else b
+        if chord2 < edge_chord2[b]:
+            b -= 1
+        elif chord2 >= edge_chord2[b + 1]:
+            b += 1
+        b = 0 if b < 0 else b
     return n_bins - 1 if b > n_bins - 1 else b
 
 
@@ -241,11 +248,11 @@ def _noise_bits(ids, key, bits):
 
 
 @njit(cache=True, nogil=True)
-def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord, approx):
-    """Pass 2b (branch-free, vectorisable): new headings, chords of the turns, moves.
+def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord2, approx):
+    """Pass 2b (branch-free, vectorisable): new headings, turns, moves.
 
-    ``chord[i] = |e(t+1) - e(t)| = 2 sin(phi / 2)``; ``approx[i]`` estimates
-    ``phi * bin_scale`` to within 2e-4 bin_scale.
+    ``chord2[i] = |e(t+1) - e(t)|^2 = 4 sin^2(phi / 2)`` (exact, monotone in
+    phi); ``approx[i]`` estimates ``phi * bin_scale`` to within 1.3e-5 bin_scale.
     """
     for i in range(x.shape[0]):
         ax = vx[i]
@@ -262,11 +269,20 @@ def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord, approx
         si = s[i]
         ddc = cnew - ci
         dds = snew - si
-        ch = math.sqrt(ddc * ddc + dds * dds)
-        chord[i] = ch
-        h = min(0.5 * ch, 1.0)
-        asin_h = 0.5 * math.pi - math.sqrt(1.0 - h) * (_A0 + h * (_A1 + h * (_A2 + h * _A3)))
-        approx[i] = 2.0 * asin_h * bin_scale
+        chord2[i] = ddc * ddc + dds * dds
+        # phi = atan2(|e x e'|, e . e') from an octant-reduced polynomial
+        dot = ci * cnew + si * snew
+        crs = abs(ci * snew - si * cnew)
+        adot = abs(dot)
+        low = crs <= adot
+        num = crs if low else adot
+        den = adot if low else crs
+        tq = num / (den if den > 0.0 else 1.0)
+        t2 = tq * tq
+        p = tq * (_P1 + t2 * (_P3 + t2 * (_P5 + t2 * (_P7 + t2 * _P9))))
+        base = p if low else 0.5 * math.pi - p
+        phi = math.pi - base if dot < 0.0 else base
+        approx[i] = phi * bin_scale
         xx = x[i] + v0 * ci
         yy = y[i] + v0 * si
         xx = xx + L if xx < 0.0 else xx
@@ -309,8 +325,8 @@ def run_chunk(
     fstate,
     cfg_i,
     cfg_f,
-    thr_chord,
-    edge_chord,
+    thr_chord2,
+    edge_chord2,
     hist,
     counts,
     prev_counts,
@@ -340,10 +356,10 @@ def run_chunk(
         Work space (contents irrelevant between calls; leader_flag all zero).
     istate, fstate, cfg_i, cfg_f
         Counters and configuration (slot constants ``I_*``, ``S_*``, ``C_*``, ``F_*``).
-    thr_chord : float64[K]
-        ``2 sin(phi_th / 2)`` of the thresholds, ascending.
-    edge_chord : float64[B + 1]
-        Chords ``2 sin(phi / 2)`` of the histogram's bin edges.
+    thr_chord2 : float64[K]
+        ``4 sin^2(phi_th / 2)`` of the thresholds, ascending.
+    edge_chord2 : float64[B + 1]
+        Squared chords ``4 sin^2(phi / 2)`` of the histogram's bin edges.
     hist : int64[B]
         Turning-angle histogram of the followers (recorded frames).
     counts, prev_counts : int64[K]
@@ -374,7 +390,7 @@ def run_chunk(
     noise_scale = math.pi * cfg_f[F_ETA]
     weight = cfg_f[F_WEIGHT]
     amplitude = cfg_f[F_AMPLITUDE]
-    n_thr = thr_chord.shape[0]
+    n_thr = thr_chord2.shape[0]
     n_bins = hist.shape[0]
     cap_records = records.shape[1]
     cap_samples = samples.shape[0]
@@ -385,7 +401,7 @@ def run_chunk(
 
     vx = scratch_f[0]
     vy = scratch_f[1]
-    chord = scratch_f[2]
+    chord2 = scratch_f[2]
     approx = scratch_f[3]
     bin_scale = n_bins / math.pi
     u1 = bits.view(np.float64)
@@ -462,7 +478,7 @@ def run_chunk(
         if has_leader:
             _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 0)
         _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
-        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord, approx)
+        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord2, approx)
         if has_leader:  # the leader keeps its heading
             c[ls] = cl
             s[ls] = sl
@@ -477,14 +493,14 @@ def run_chunk(
             sum_s += s[i]
             if i == ls:
                 continue
-            ch = chord[i]
+            ch = chord2[i]
             for k in range(n_thr):
-                if ch > thr_chord[k]:
+                if ch > thr_chord2[k]:
                     counts[k] += 1
                 else:
                     break
             if recording:
-                hist[_turning_bin(ch, approx[i], edge_chord, n_bins)] += 1
+                hist[_turning_bin(ch, approx[i], edge_chord2, n_bins)] += 1
 
         if recording:
             if frame == 0 and warmup > 0:
