@@ -150,12 +150,15 @@ def sort_into_cells(x, y, c, s, ids, L, nc, cell_start):
 
 
 @njit(cache=True)
-def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb):
+def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin):
     """Fill half Verlet lists (``j > i`` only) of radius ``r_list`` from a cell list.
 
     ``cell_start`` may be stale by less than ``(cell side - r_list) / 2`` per
-    particle. Returns the number of entries, or ``-needed`` (an upper bound of
-    the capacity required) when ``nb`` is too small; then the lists are invalid.
+    particle. ``interior[i]`` is set to 1 where ``i`` lies at least ``margin``
+    from every box edge: with ``margin >= r_list + 2 skin`` no pair of its list
+    can need the minimum image before the next rebuild. Returns the number of
+    entries, or ``-needed`` (an upper bound of the capacity required) when
+    ``nb`` is too small; then the lists are invalid.
     """
     n = x.shape[0]
     half_L = 0.5 * L
@@ -182,6 +185,8 @@ def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb):
                 continue
             xi = x[i]
             yi = y[i]
+            inner = margin <= xi <= L - margin and margin <= yi <= L - margin
+            interior[i] = 1 if inner else 0
             for r in range(nr):
                 for j in range(max(lo[r], i + 1), hi[r]):
                     dx = min_image(x[j] - xi, L, half_L)

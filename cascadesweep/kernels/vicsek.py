@@ -177,7 +177,9 @@ def _turning_bin(chord2, approx, edge_chord2, n_bins):
 
 
 @njit(cache=True, nogil=True)
-def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy):
+def _neighbour_sums(
+    x, y, c, s, nb_start, nb, interior, ls, leader_flag, L, R2, weight, mode, vx, vy
+):
     """Pass 1: ``V_i`` of every follower into ``vx, vy`` (mode 0 none, 1 global, 2 short-range).
 
     Half lists: each pair is tested once, from its lower slot, and added to
@@ -201,17 +203,28 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mo
         si = s[i]
         ax = vx[i] + ci
         ay = vy[i] + si
-        for e in range(nb_start[i], nb_start[i + 1]):
-            j = nb[e]
-            dx = min_image(x[j] - xi, L, half_L)
-            dy = min_image(y[j] - yi, L, half_L)
-            # a 0/1 factor, not a conditional add: compiles branch-free, and
-            # adding 0 * c leaves a sum's bits unchanged
-            m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
-            ax += m * c[j]
-            ay += m * s[j]
-            vx[j] += m * ci
-            vy[j] += m * si
+        if interior[i]:  # no pair of i can wrap: the minimum image is the identity
+            for e in range(nb_start[i], nb_start[i + 1]):
+                j = nb[e]
+                dx = x[j] - xi
+                dy = y[j] - yi
+                # a 0/1 factor, not a conditional add: compiles branch-free, and
+                # adding 0 * c leaves a sum's bits unchanged
+                m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
+                ax += m * c[j]
+                ay += m * s[j]
+                vx[j] += m * ci
+                vy[j] += m * si
+        else:
+            for e in range(nb_start[i], nb_start[i + 1]):
+                j = nb[e]
+                dx = min_image(x[j] - xi, L, half_L)
+                dy = min_image(y[j] - yi, L, half_L)
+                m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
+                ax += m * c[j]
+                ay += m * s[j]
+                vx[j] += m * ci
+                vy[j] += m * si
         if mode != 0:
             if leader_flag[i]:
                 if weight != 1.0:  # already counted once among the neighbours
@@ -311,6 +324,16 @@ def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, value):
 
 
 @njit(cache=True, nogil=True)
+def _histogram_turns(chord2, approx, ls, edge_chord2, hist):
+    """Add every follower's turn of this frame to the turning-angle histogram."""
+    n_bins = hist.shape[0]
+    for i in range(chord2.shape[0]):
+        hist[_turning_bin(chord2[i], approx[i], edge_chord2, n_bins)] += 1
+    if ls >= 0:  # the leader's own turn never counts
+        hist[_turning_bin(chord2[ls], approx[ls], edge_chord2, n_bins)] -= 1
+
+
+@njit(cache=True, nogil=True)
 def run_chunk(
     x,
     y,
@@ -407,6 +430,8 @@ def run_chunk(
     u1 = bits.view(np.float64)
     nb_start = np.zeros(n + 1, np.int64)
     nb = np.empty(8 * n + 64, np.int32)
+    interior = np.zeros(n, np.uint8)
+    margin = r_list + 2.0 * cfg_f[F_SKIN]
     cand = np.empty(n, np.int64)
     n_cand = 0
     lists_ok = False
@@ -438,10 +463,10 @@ def run_chunk(
                         istate[I_LEADER_SLOT] = q
                         break
         if scheduled or not lists_ok:
-            got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb)
+            got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             while got < 0:
                 nb = np.empty(2 * (-got) + 64, np.int32)
-                got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb)
+                got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             lists_ok = True
             if has_leader:
                 n_cand = _leader_candidates(x, y, istate[I_LEADER_SLOT], L, r_list, cand)
@@ -474,7 +499,9 @@ def run_chunk(
             cl = c[ls]
             sl = s[ls]
             _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 1)
-        _neighbour_sums(x, y, c, s, nb_start, nb, ls, leader_flag, L, R2, weight, mode, vx, vy)
+        _neighbour_sums(
+            x, y, c, s, nb_start, nb, interior, ls, leader_flag, L, R2, weight, mode, vx, vy
+        )
         if has_leader:
             _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 0)
         _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
@@ -499,8 +526,8 @@ def run_chunk(
                     counts[k] += 1
                 else:
                     break
-            if recording:
-                hist[_turning_bin(ch, approx[i], edge_chord2, n_bins)] += 1
+        if recording:
+            _histogram_turns(chord2, approx, ls, edge_chord2, hist)
 
         if recording:
             if frame == 0 and warmup > 0:
