@@ -28,7 +28,7 @@ from cascadesweep.model import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.plan import RunSpec, plan_group, plan_runs, summarize_cells
 from cascadesweep.sweep.store import RunStore
-from cascadesweep.sweep.tracking import SweepTracker
+from cascadesweep.sweep.tracking import BackgroundTracker, SweepTracker
 
 TASK_PREFIX = "cascadesweep-run-"
 
@@ -152,7 +152,7 @@ def run_sweep(
     t0 = time.perf_counter()
     store = RunStore(cfg.store)
     store.ensure()
-    tracker = tracker if tracker is not None else SweepTracker(cfg, echo=say)
+    tracking = BackgroundTracker(tracker if tracker is not None else SweepTracker(cfg, echo=say))
     summaries = store.summaries()
     if verify:
         bad = sorted(k for k in summaries if not store.verify_run(k))
@@ -164,9 +164,7 @@ def run_sweep(
     specs = plan_runs(cfg, summaries)
     report = SweepReport(name=cfg.name)
     report.already_done = sum(1 for s in specs if s.key in summaries)
-    if tracker.start():
-        tracker.sync(specs, summaries)
-    report.tracking_error = tracker.error
+    tracking.begin(specs, summaries)
 
     by_key: dict[str, RunSpec] = {s.key: s for s in specs}
     group_pending: dict[str, int] = {}
@@ -235,13 +233,14 @@ def run_sweep(
                     for f in submit(extra):
                         ac.add(f)
                 else:
-                    tracker.log_cells(summarize_cells(cfg, group, summaries))
+                    tracking.log_cells(summarize_cells(cfg, group, summaries))
     except KeyboardInterrupt:
         report.interrupted = True
         client.cancel(list(futures), force=True)
         bar.close()
         report.wall_seconds = time.perf_counter() - t0
-        tracker.finish("KILLED")
+        tracking.finish("KILLED")
+        tracking.close(timeout=15)
         raise SweepInterrupted(
             f"interrupted: {report.done} of {len(by_key)} runs are stored in {cfg.store}; "
             "submit the same file again to resume",
@@ -251,8 +250,8 @@ def run_sweep(
     report.wall_seconds = time.perf_counter() - t0
     final = plan_runs(cfg, summaries)
     report.planned = len(final)
-    tracker.sync(final, summaries)
-    tracker.log_sweep_metrics(
+    tracking.sync(final, summaries)
+    tracking.log_sweep_metrics(
         {
             "runs_done": sum(1 for s in final if s.key in summaries),
             "runs_planned": len(final),
@@ -263,8 +262,9 @@ def run_sweep(
         },
         step=len(report.computed),
     )
-    tracker.finish("FAILED" if report.failed else "FINISHED")
-    report.tracking_error = tracker.error
+    tracking.finish("FAILED" if report.failed else "FINISHED")
+    tracking.close()
+    report.tracking_error = tracking.error
     if report.failed:
         lines = "\n  ".join(f"{k}: {v}" for k, v in sorted(report.failed.items()))
         raise SweepFailed(

@@ -413,6 +413,77 @@ class SweepTracker:
             self._fail(exc)
 
 
+class BackgroundTracker:
+    """Runs a :class:`SweepTracker`'s calls in order on one background thread.
+
+    The runner hands MLflow work to it and goes on: tracking latency never
+    delays the sweep, except for :meth:`close`, which waits for the queue to
+    drain (at most ``timeout`` seconds; what is left is caught up by the
+    next submit or ``cascadesweep track``).
+    """
+
+    def __init__(self, tracker: SweepTracker):
+        import queue
+        import threading
+
+        self.tracker = tracker
+        self._queue: queue.Queue[Any] = queue.Queue()
+        self._thread = threading.Thread(target=self._work, name="cascadesweep-tracking")
+        self._thread.daemon = True
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            fn, args = item
+            try:
+                fn(*args)
+            except Exception as exc:  # pragma: no cover - SweepTracker guards its calls
+                self.tracker._fail(exc)
+
+    def _put(self, fn: Callable[..., Any], *args: Any) -> None:
+        if self._thread.is_alive():
+            self._queue.put((fn, args))
+
+    @property
+    def error(self) -> str | None:
+        return self.tracker.error
+
+    def begin(self, specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]) -> None:
+        """Start the tracker and catch MLflow up with the store."""
+
+        def _begin(specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]) -> None:
+            if self.tracker.start():
+                self.tracker.sync(specs, summaries)
+
+        self._put(_begin, list(specs), dict(summaries))
+
+    def log_cells(self, cells: Sequence[CellStatus]) -> None:
+        self._put(self.tracker.log_cells, list(cells))
+
+    def sync(self, specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]) -> None:
+        self._put(self.tracker.sync, list(specs), dict(summaries))
+
+    def log_sweep_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        self._put(self.tracker.log_sweep_metrics, dict(metrics), step)
+
+    def finish(self, status: str = "FINISHED") -> None:
+        self._put(self.tracker.finish, status)
+
+    def close(self, timeout: float = 120.0) -> bool:
+        """Wait for every queued call; False when it did not finish within ``timeout``."""
+        self._queue.put(None)
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self.tracker.echo(
+                f"tracking still busy after {timeout:.0f} s; left to `cascadesweep track`"
+            )
+            return False
+        return True
+
+
 def _stderr(msg: str) -> None:
     import sys
 

@@ -259,3 +259,35 @@ def test_tracking_down_then_caught_up(tmp_path, dask_scheduler, mlflow_server):
     # the tracking server down for `track` itself is a clear error
     down = cli("track", str(path), "--tracking-uri", dead)
     assert down.returncode == 2 and "unreachable" in down.stderr
+
+
+def test_target_cells_receive_seeds_until_they_hold_the_target(tmp_path, dask_scheduler):
+    from distributed import Client
+
+    from cascadesweep.sweep.plan import summarize_cells
+
+    target = 15
+    path = write_sweep(
+        tmp_path,
+        name="target",
+        grid={"L": [8], "eta": [0.1, 0.2], "seeds": 1, "target_avalanches": target,
+              "max_seeds": 100},
+    )  # fmt: skip
+    cfg = load_sweep(path).with_overrides(scheduler=dask_scheduler, track=False)
+    with Client(dask_scheduler, timeout="20s") as client:
+        report = run_sweep(cfg, client, progress=False, echo=lambda m: None)
+    store = RunStore(cfg.store)
+    summaries = store.summaries()
+    cells = summarize_cells(cfg, plan_runs(cfg, summaries), summaries)
+    assert len(cells) == 4
+    for cell in cells:
+        # counted again from the catalogues themselves
+        keys = cell.keys_done
+        assert _counts_from_catalogues(Path(cfg.store), keys, cell.threshold) == cell.avalanches
+    by_group: dict[float, list] = {}
+    for cell in cells:
+        by_group.setdefault(cell.eta, []).append(cell)
+    for eta, group in by_group.items():
+        assert min(c.avalanches for c in group) >= target, (eta, group)
+        assert group[0].runs_done > 1  # one seed was not enough: seeds were added
+    assert len(report.computed) == len(summaries) <= 2 * 100
