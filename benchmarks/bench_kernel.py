@@ -36,20 +36,22 @@ def params_for(L: int, steps: int = 10**7, warmup: int = 0):
     return make_params(L=L, eta=0.2, steps=steps, warmup=warmup, seed=1, **THRESHOLDS)
 
 
-def kernel_rate(L: int, repeats: int, seconds: float) -> float:
+def _timed(fn) -> tuple[float, float]:
+    """(CPU seconds of this process, wall seconds) of ``fn()``."""
+    c0, w0 = time.process_time(), time.perf_counter()
+    fn()
+    return time.process_time() - c0, time.perf_counter() - w0
+
+
+def kernel_rate(L: int, repeats: int, seconds: float) -> tuple[float, float]:
+    """Median particle-updates per CPU second and per wall second."""
     sim = Simulation(params_for(L))
     sim.advance(300)  # JIT warm-up and out of the initial disorder
     n = sim.params.n_particles
-    t0 = time.perf_counter()
-    sim.advance(20)
-    per_step = max((time.perf_counter() - t0) / 20, 1e-6)
-    steps = max(20, int(seconds / per_step))
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.advance(steps)
-        rates.append(n * steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+    cpu, _ = _timed(lambda: sim.advance(20))
+    steps = max(20, int(seconds / max(cpu / 20, 1e-6)))
+    times = [_timed(lambda: sim.advance(steps)) for _ in range(repeats)]
+    return tuple(float(np.median([n * steps / t[k] for t in times])) for k in (0, 1))  # type: ignore[return-value]
 
 
 class NumpyVicsek:
@@ -96,19 +98,18 @@ class NumpyVicsek:
 
 
 def numpy_rate(L: int, repeats: int, seconds: float) -> float:
+    """Median particle-updates per CPU second of the NumPy/cKDTree step."""
     model = NumpyVicsek(L)
     for _ in range(5):
         model.step()
-    t0 = time.perf_counter()
-    model.step()
-    steps = max(3, int(seconds / max(time.perf_counter() - t0, 1e-6)))
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+    cpu, _ = _timed(model.step)
+    steps = max(3, int(seconds / max(cpu, 1e-6)))
+
+    def run() -> None:
         for _ in range(steps):
             model.step()
-        rates.append(model.n * steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+
+    return float(np.median([model.n * steps / _timed(run)[0] for _ in range(repeats)]))
 
 
 _MEMORY_CHILD = """
@@ -140,13 +141,16 @@ def main() -> None:
     threads = os.environ["NUMBA_NUM_THREADS"]
     print(f"one thread (NUMBA_NUM_THREADS={threads}), {repeats} repeats of ~{seconds:g} s, medians")
     print("perturbed leader, eta = 0.2, 4 thresholds")
-    print(f"{'L':>5} {'N':>7} {'kernel M/s':>11} {'numpy M/s':>10} {'ratio':>7}")
+    print("M/s = million particle-updates per CPU second (wall-clock rate in brackets)")
+    print(f"{'L':>5} {'N':>7} {'kernel M/s':>18} {'numpy M/s':>10} {'ratio':>7}")
     rates = {}
     for L in args.sizes:
-        k = kernel_rate(L, repeats, seconds)
+        k, k_wall = kernel_rate(L, repeats, seconds)
         b = numpy_rate(L, repeats, seconds / 2)
         rates[L] = k
-        print(f"{L:5d} {L * L:7d} {k / 1e6:11.2f} {b / 1e6:10.3f} {k / b:7.1f}")
+        print(
+            f"{L:5d} {L * L:7d} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f}) {b / 1e6:10.3f} {k / b:7.1f}"
+        )
     if 32 in rates and 220 in rates:
         print(f"rate(L=220) / rate(L=32) = {rates[220] / rates[32]:.3f} (1 = cost linear in N)")
     if not args.no_memory:
