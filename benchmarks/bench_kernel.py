@@ -2,6 +2,8 @@
 
 Perturbed leader, 4 thresholds, eta = 0.2, at L = 32, 64, 128, 220 (N = L^2),
 after JIT warm-up and 300 steps into the run; medians of several repeats. The
+cost per particle grows with the mean number of neighbours, which rises as the
+flock condenses over a run (printed for each size at the end). The
 baseline is the same step written with NumPy and scipy.spatial.cKDTree
 (periodic box), measured in the same run. Also peak memory (ru_maxrss of a
 fresh subprocess) of a whole run at 10^4 and 10^6 steps at L = 16.
@@ -43,15 +45,23 @@ def _timed(fn) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
-def kernel_rate(L: int, repeats: int, seconds: float) -> tuple[float, float]:
-    """Median particle-updates per CPU second and per wall second."""
+def kernel_rate(L: int, repeats: int, seconds: float) -> tuple[float, float, float]:
+    """Median particle-updates per CPU second and per wall second; neighbours at the end."""
     sim = Simulation(params_for(L))
     sim.advance(300)  # JIT warm-up and out of the initial disorder
     n = sim.params.n_particles
     cpu, _ = _timed(lambda: sim.advance(20))
     steps = max(20, int(seconds / max(cpu / 20, 1e-6)))
     times = [_timed(lambda: sim.advance(steps)) for _ in range(repeats)]
-    return tuple(float(np.median([n * steps / t[k] for t in times])) for k in (0, 1))  # type: ignore[return-value]
+    cpu_rate, wall_rate = (float(np.median([n * steps / t[k] for t in times])) for k in (0, 1))
+    return cpu_rate, wall_rate, neighbours_per_particle(sim)
+
+
+def neighbours_per_particle(sim: Simulation) -> float:
+    """Mean number of neighbours within R (self excluded): the cost grows with clustering."""
+    x, y, L = sim.x, sim.y, float(sim.params.L)
+    tree = cKDTree(np.column_stack([x % L, y % L]), boxsize=L)
+    return 2.0 * len(tree.query_pairs(sim.params.R)) / x.shape[0]
 
 
 class NumpyVicsek:
@@ -142,14 +152,16 @@ def main() -> None:
     print(f"one thread (NUMBA_NUM_THREADS={threads}), {repeats} repeats of ~{seconds:g} s, medians")
     print("perturbed leader, eta = 0.2, 4 thresholds")
     print("M/s = million particle-updates per CPU second (wall-clock rate in brackets)")
-    print(f"{'L':>5} {'N':>7} {'kernel M/s':>18} {'numpy M/s':>10} {'ratio':>7}")
+    header = f"{'L':>5} {'N':>7} {'kernel M/s':>18} {'numpy M/s':>10} {'ratio':>7}"
+    print(header + f" {'neighbours':>10}")
     rates = {}
     for L in args.sizes:
-        k, k_wall = kernel_rate(L, repeats, seconds)
+        k, k_wall, nbrs = kernel_rate(L, repeats, seconds)
         b = numpy_rate(L, repeats, seconds / 2)
         rates[L] = k
         print(
-            f"{L:5d} {L * L:7d} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f}) {b / 1e6:10.3f} {k / b:7.1f}"
+            f"{L:5d} {L * L:7d} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f}) {b / 1e6:10.3f} "
+            f"{k / b:7.1f} {nbrs:10.2f}"
         )
     if 32 in rates and 220 in rates:
         print(f"rate(L=220) / rate(L=32) = {rates[220] / rates[32]:.3f} (1 = cost linear in N)")
