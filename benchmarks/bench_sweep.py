@@ -14,10 +14,14 @@ total kernel seconds reported by the runs, and the overhead
     overhead = (workers * wall - sum(kernel seconds)) / sum(kernel seconds),
 
 i.e. every worker-second not spent in the kernel (scheduling, store writes,
-tracking, idle) as a fraction of kernel time; then the speed-up
-wall(1 worker) / wall(2 workers). Cluster start-up is excluded (paid once per
-session). Timings are only comparable on an otherwise idle machine: the load
-average is printed before and after.
+tracking, idle tail) as a fraction of kernel time, and the critical-path
+overhead (wall - busiest worker's kernel seconds) / busiest worker's kernel
+seconds, which leaves out the idle tail of an uneven split; then the
+speed-up wall(1 worker) / wall(2 workers), and the same at equal per-task
+kernel time (on a shared 2-core machine each kernel slows down when two
+run). Cluster start-up is excluded (paid once per session). Timings are only
+comparable on an otherwise idle machine: the load average is printed before
+and after.
 """
 
 from __future__ import annotations
@@ -104,7 +108,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         root = Path(tmp)
         for workers in (1, 2):
-            walls, kernels = [], []
+            walls: list[float] = []
+            kernels: list[float] = []
+            busiest: list[float] = []
             warm = load_sweep(_sweep_file(root, f"bench-w{workers}-warm", workers, args, 1))
             with open_client(warm, echo=lambda m: None) as client:
                 # untimed: Numba cache on every worker, MLflow import and database creation
@@ -119,28 +125,43 @@ def main() -> None:
                     assert len(report.computed) == args.tasks, report
                     walls.append(wall)
                     kernels.append(report.kernel_seconds)
+                    per_worker: dict[str, float] = {}
+                    for worker, seconds in report.tasks.values():
+                        per_worker[worker] = per_worker.get(worker, 0.0) + seconds
+                    busiest.append(max(per_worker.values()))
                     print(
                         f"  workers={workers} repeat={r}: wall {wall:7.2f} s, kernel "
                         f"{report.kernel_seconds:7.2f} s, tracking "
                         f"{'ok' if report.tracking_error is None else report.tracking_error}"
                     )
             wall, kernel = statistics.median(walls), statistics.median(kernels)
+            critical = statistics.median((w - b) / b for w, b in zip(walls, busiest, strict=True))
             results[workers] = {
                 "wall_s": wall,
                 "kernel_s": kernel,
                 "overhead": (workers * wall - kernel) / kernel,
+                "critical_overhead": critical,
                 "mean_task_kernel_s": kernel / args.tasks,
                 "walls": walls,
             }
     speedup = results[1]["wall_s"] / results[2]["wall_s"]
     load1 = os.getloadavg()
     print()
-    print(f"{'workers':>7} {'wall s':>8} {'kernel s':>9} {'task s':>7} {'overhead':>9}")
+    print(
+        f"{'workers':>7} {'wall s':>8} {'kernel s':>9} {'task s':>7} {'overhead':>9} "
+        f"{'critical':>9}"
+    )
     for w, r in results.items():
         print(
             f"{w:>7} {r['wall_s']:>8.2f} {r['kernel_s']:>9.2f} {r['mean_task_kernel_s']:>7.2f} "
-            f"{100 * r['overhead']:>8.2f}%"
+            f"{100 * r['overhead']:>8.2f}% {100 * r['critical_overhead']:>8.2f}%"
         )
+    k1 = results[1]["mean_task_kernel_s"]
+    k2 = results[2]["mean_task_kernel_s"]
+    print(
+        f"kernel time per task grew {k2 / k1:.2f}x with 2 workers (CPU contention); "
+        f"speed-up at equal per-task kernel time {speedup * k2 / k1:.2f}x"
+    )
     print(f"speed-up 1 -> 2 workers: {speedup:.2f}x (target >= 1.8x); overhead target <= 5%")
     print(f"load average before {load0[0]:.2f}, after {load1[0]:.2f} (cores: {os.cpu_count()})")
     if args.json:

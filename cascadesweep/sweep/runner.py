@@ -62,6 +62,8 @@ class SweepReport:
     wall_seconds: float = 0.0
     interrupted: bool = False
     tracking_error: str | None = None
+    #: run key -> (worker address, kernel seconds) of every run computed now
+    tasks: dict[str, tuple[str, float]] = field(default_factory=dict)
 
     @property
     def done(self) -> int:
@@ -84,7 +86,16 @@ def execute_run(
 
     ds = simulate(params, run_key=key, chunk_steps=chunk_steps, progress=None)
     marker = store.write_run(key, ds)
-    return {**marker["summary"], "computed": True}
+    return {**marker["summary"], "computed": True, "worker": _worker_address()}
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return ""
 
 
 def _avalanches(summary: Mapping[str, Any]) -> int:
@@ -208,9 +219,11 @@ def run_sweep(
                 report.failed[spec.key] = f"{type(exc).__name__}: {exc}"
                 say(f"run {spec.key} ({spec.group}, seed {spec.seed}) failed: {exc}")
             else:
-                (report.computed if result.pop("computed", True) else report.reused).append(
-                    spec.key
-                )
+                computed = result.pop("computed", True)
+                worker = str(result.pop("worker", ""))
+                (report.computed if computed else report.reused).append(spec.key)
+                if computed:
+                    report.tasks[spec.key] = (worker, float(result.get("kernel_seconds", 0.0)))
                 summaries[spec.key] = result
                 report.avalanches += _avalanches(result)
                 report.kernel_seconds += float(result.get("kernel_seconds", 0.0))
