@@ -189,8 +189,12 @@ def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin
             interior[i] = 1 if inner else 0
             for r in range(nr):
                 for j in range(max(lo[r], i + 1), hi[r]):
-                    dx = min_image(x[j] - xi, L, half_L)
-                    dy = min_image(y[j] - yi, L, half_L)
+                    dx = x[j] - xi
+                    dx = dx - L if dx > half_L else dx
+                    dx = dx + L if dx < -half_L else dx
+                    dy = y[j] - yi
+                    dy = dy - L if dy > half_L else dy
+                    dy = dy + L if dy < -half_L else dy
                     nb[pos] = j
                     pos += 1 if dx * dx + dy * dy <= r2 else 0
     nb_start[n] = pos

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from cascadesweep.kernels.avalanches import advance_detector, censor_open
-from cascadesweep.kernels.cells import build_verlet, min_image, sort_into_cells
+from cascadesweep.kernels.cells import build_verlet, sort_into_cells
 from cascadesweep.kernels.rng import (
     STREAM_NOISE,
     STREAM_PERTURB,
@@ -155,27 +155,6 @@ def _is_perturbation(step, variant, warmup, every):
     return d == 0
 
 
-@njit(cache=True, inline="always")
-def _turning_bin(chord2, approx, edge_chord2, n_bins):
-    """Histogram bin of a turn from its squared chord and an estimate of ``phi B / pi``.
-
-    The estimate is within 0.0083 bins; only where it lies within
-    ``_BIN_MARGIN`` of an edge is the bin settled by exact comparisons of the
-    squared chord with the edges' squared chords ``4 sin^2(edge / 2)``.
-    """
-    b = int(approx)
-    frac = approx - b
-    if frac < _BIN_MARGIN or frac > 1.0 - _BIN_MARGIN:
-        b = 0 if b < 0 else b
-        b = n_bins - 1 if b > n_bins - 1 else b
-        if chord2 < edge_chord2[b]:
-            b -= 1
-        elif chord2 >= edge_chord2[b + 1]:
-            b += 1
-        b = 0 if b < 0 else b
-    return n_bins - 1 if b > n_bins - 1 else b
-
-
 @njit(cache=True, nogil=True)
 def _neighbour_sums(
     x, y, c, s, nb_start, nb, interior, ls, leader_flag, L, R2, weight, mode, vx, vy
@@ -218,8 +197,12 @@ def _neighbour_sums(
         else:
             for e in range(nb_start[i], nb_start[i + 1]):
                 j = nb[e]
-                dx = min_image(x[j] - xi, L, half_L)
-                dy = min_image(y[j] - yi, L, half_L)
+                dx = x[j] - xi
+                dx = dx - L if dx > half_L else dx
+                dx = dx + L if dx < -half_L else dx
+                dy = y[j] - yi
+                dy = dy - L if dy > half_L else dy
+                dy = dy + L if dy < -half_L else dy
                 m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
                 ax += m * c[j]
                 ay += m * s[j]
@@ -246,8 +229,12 @@ def _leader_candidates(x, y, ls, L, r_list, cand):
     yl = y[ls]
     m = 0
     for i in range(x.shape[0]):
-        dx = min_image(xl - x[i], L, half_L)
-        dy = min_image(yl - y[i], L, half_L)
+        dx = xl - x[i]
+        dx = dx - L if dx > half_L else dx
+        dx = dx + L if dx < -half_L else dx
+        dy = yl - y[i]
+        dy = dy - L if dy > half_L else dy
+        dy = dy + L if dy < -half_L else dy
         cand[m] = i
         m += 1 if dx * dx + dy * dy <= r2 else 0
     return m
@@ -317,20 +304,39 @@ def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, value):
     for e in range(n_cand):
         i = cand[e]
         # the same squared distance as the pair test of pass 1 (folding is symmetric)
-        dx = min_image(xl - x[i], L, half_L)
-        dy = min_image(yl - y[i], L, half_L)
+        dx = xl - x[i]
+        dx = dx - L if dx > half_L else dx
+        dx = dx + L if dx < -half_L else dx
+        dy = yl - y[i]
+        dy = dy - L if dy > half_L else dy
+        dy = dy + L if dy < -half_L else dy
         if dx * dx + dy * dy <= R2:
             leader_flag[i] = value
 
 
 @njit(cache=True, nogil=True)
 def _histogram_turns(chord2, approx, ls, edge_chord2, hist):
-    """Add every follower's turn of this frame to the turning-angle histogram."""
-    n_bins = hist.shape[0]
+    """Add every follower's turn of this frame to the turning-angle histogram.
+
+    ``approx`` estimates ``phi B / pi`` to within 0.0083 bins; only where it
+    lies within ``_BIN_MARGIN`` of an edge is the bin settled by exact
+    comparisons of the squared chord with the edges' squared chords
+    ``4 sin^2(edge / 2)`` (``edge_chord2[0] = 0``: no turn falls below bin 0).
+    Written out in the loop: a helper function here costs six times as much.
+    """
+    top = hist.shape[0] - 0.5
+    last = hist.shape[0] - 1
     for i in range(chord2.shape[0]):
-        hist[_turning_bin(chord2[i], approx[i], edge_chord2, n_bins)] += 1
-    if ls >= 0:  # the leader's own turn never counts
-        hist[_turning_bin(chord2[ls], approx[ls], edge_chord2, n_bins)] -= 1
+        a = min(max(approx[i], 0.0), top)
+        b = int(a)
+        frac = a - b
+        if frac < _BIN_MARGIN or frac > 1.0 - _BIN_MARGIN:
+            if chord2[i] < edge_chord2[b]:
+                b -= 1
+            elif b < last and chord2[i] >= edge_chord2[b + 1]:
+                b += 1
+        if i != ls:  # the leader's own turn never counts
+            hist[b] += 1
 
 
 @njit(cache=True, nogil=True)
