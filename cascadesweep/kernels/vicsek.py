@@ -13,16 +13,25 @@ leadership"), from ``(r(t), theta(t))`` to ``t + 1``:
 3. ``r_i(t+1) = r_i(t) + v_i(t)`` (velocity at t), mod L;
 4. turning angle of every follower ``phi_i = |wrap(theta_i(t+1) - theta_i(t))|``.
 
-How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15):
-headings are stored as unit vectors ``(c, s) = (cos theta, sin theta)``, so the
-neighbour sum needs no transcendental; ``angle(V) + eta xi`` is applied as a
-rotation of ``V / |V|`` by the noise angle (its sine and cosine from a
-Taylor polynomial accurate to the last bit, :func:`sincos`); the turning
-angle is never formed: ``phi > phi_th`` iff the chord ``|e(t+1) - e(t)|^2 >
-4 sin^2(phi_th / 2)``, and the histogram bin of ``phi`` is found from the
-chord by a table and exact comparisons with the bin edges' chords. Particles
-are kept in cell order (:mod:`cascadesweep.kernels.cells`), re-sorted every
-step by a counting sort fused with the update.
+How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15,
+``tests/test_kernels_step.py``):
+
+* headings are stored as unit vectors ``(c, s) = (cos theta, sin theta)``, so
+  the neighbour sums need no transcendental function;
+* neighbours come from half Verlet lists of radius ``R + skin``
+  (:mod:`cascadesweep.kernels.cells`), rebuilt and the particles re-sorted
+  into cell order every ``k`` steps on the global step count, where ``2 (k -
+  1) v0 <= skin`` (every particle moves exactly ``v0`` per step). Pairs are
+  added in ascending slot order, so the sums do not depend on the lists'
+  content, only on the true neighbours: a run gives the same bits however it
+  is chunked or resumed;
+* ``angle(V) + eta xi`` is a rotation of ``V / |V|`` by the noise angle, whose
+  sine and cosine come from a Taylor polynomial accurate to the last bit
+  (:func:`sincos`), in a branch-free pass the compiler vectorises;
+* the turning angle is compared through its squared chord:
+  ``phi > phi_th`` iff ``|e(t+1) - e(t)|^2 > 4 sin^2(phi_th / 2)``; its
+  histogram bin comes from a polynomial estimate of ``phi``, settled by exact
+  squared-chord comparisons where the estimate is near a bin edge.
 
 Variant codes: see ``STANDARD`` ... ``SWITCHING_LEADER`` below.
 """
