@@ -22,6 +22,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from cascadesweep.catalogue import SCHEMA_VERSION
 from cascadesweep.errors import InputError
 
+_MAX_PARTICLES = 20_000_000  # ~4 GB of kernel state
+
 
 class Variant(StrEnum):
     """Model variants (DESIGN.md, "The model")."""
@@ -99,6 +101,11 @@ class SimulationParams(BaseModel):
             problems.append("thresholds: give at least one threshold or threshold factor")
         if self.n_particles < 2:
             problems.append(f"rho*L^2={self.rho * self.L**2:g} gives fewer than 2 particles")
+        if self.n_particles > _MAX_PARTICLES:
+            problems.append(
+                f"rho*L^2={self.rho * self.L**2:g} particles is more than {_MAX_PARTICLES:,} "
+                f"(L={self.L}, rho={self.rho}): too large for one run's memory"
+            )
         if problems:
             raise ValueError("; ".join(problems))
         return self

@@ -52,6 +52,11 @@ def test_bad_parameters_name_field_and_value(field, value):
     assert repr(value).strip("(),") in msg or str(value).strip("(),") in msg
 
 
+def test_too_many_particles_refused_before_any_allocation():
+    with pytest.raises(ParameterError, match=r"rho=64\.0"):
+        make_params(L=4000, rho=64.0, eta=0.2)
+
+
 def test_every_problem_reported_at_once():
     with pytest.raises(ParameterError) as err:
         make_params(L=10, eta=2.0, steps=0)
