@@ -165,10 +165,8 @@ def _is_perturbation(step, variant, warmup, every):
 
 
 @njit(cache=True, nogil=True)
-def _neighbour_sums(
-    x, y, c, s, nb_start, nb, interior, ls, leader_flag, L, R2, weight, mode, vx, vy
-):
-    """Pass 1: ``V_i`` of every follower into ``vx, vy`` (mode 0 none, 1 global, 2 short-range).
+def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
+    """Pass 1: the neighbour part of ``V_i`` of every particle into ``vx, vy``.
 
     Half lists: each pair is tested once, from its lower slot, and added to
     both ends, so every particle's neighbours are summed in ascending slot
@@ -176,11 +174,6 @@ def _neighbour_sums(
     """
     n = x.shape[0]
     half_L = 0.5 * L
-    cl = 0.0
-    sl = 0.0
-    if ls >= 0:
-        cl = c[ls]
-        sl = s[ls]
     for i in range(n):
         vx[i] = 0.0
         vy[i] = 0.0
@@ -217,14 +210,6 @@ def _neighbour_sums(
                 ay += m * s[j]
                 vx[j] += m * ci
                 vy[j] += m * si
-        if mode != 0:
-            if leader_flag[i]:
-                if weight != 1.0:  # already counted once among the neighbours
-                    ax += (weight - 1.0) * cl
-                    ay += (weight - 1.0) * sl
-            elif mode == 1:
-                ax += weight * cl
-                ay += weight * sl
         vx[i] = ax
         vy[i] = ay
 
@@ -257,15 +242,24 @@ def _noise_bits(ids, key, bits):
 
 
 @njit(cache=True, nogil=True)
-def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord2, approx):
-    """Pass 2b (branch-free, vectorisable): new headings, turns, moves.
+def _update(
+    x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2, approx
+):
+    """Pass 2b (branch-free, vectorisable): leader term, new headings, turns, moves.
+
+    ``lead = (cos, sin, w_in, w_out)``: the leader's heading and the weight it
+    is added with to ``V_i`` where ``leader_flag[i]`` is set (it is a
+    neighbour, already counted once: ``w - 1``) or not (``w`` for a global
+    leader, 0 for a short-range one or none); adding 0 leaves the sum's bits.
 
     ``chord2[i] = |e(t+1) - e(t)|^2 = 4 sin^2(phi / 2)`` (exact, monotone in
     phi); ``approx[i]`` estimates ``phi * bin_scale`` to within 1.3e-5 bin_scale.
     """
+    cl, sl, w_in, w_out = lead
     for i in range(x.shape[0]):
-        ax = vx[i]
-        ay = vy[i]
+        w = w_in if leader_flag[i] else w_out
+        ax = vx[i] + w * cl
+        ay = vy[i] + w * sl
         norm2 = ax * ax + ay * ay
         nonzero = norm2 > 0.0
         inv = 1.0 / math.sqrt(norm2 if nonzero else 1.0)
@@ -305,8 +299,8 @@ def _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord2, appro
 
 
 @njit(cache=True, inline="always")
-def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, value):
-    """Set ``leader_flag[i] = value`` for every ``i`` that has the leader within R."""
+def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag):
+    """Set ``leader_flag[i] = 1`` for every ``i`` that has the leader within R."""
     half_L = 0.5 * L
     xl = x[ls]
     yl = y[ls]
@@ -320,7 +314,7 @@ def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, value):
         dy = dy - L if dy > half_L else dy
         dy = dy + L if dy < -half_L else dy
         if dx * dx + dy * dy <= R2:
-            leader_flag[i] = value
+            leader_flag[i] = 1
 
 
 @njit(cache=True, nogil=True)
@@ -444,7 +438,7 @@ def run_chunk(
     bin_scale = n_bins / math.pi
     u1 = bits.view(np.float64)
     nb_start = np.zeros(n + 1, np.int64)
-    nb = np.empty(8 * n + 64, np.int32)
+    nb = np.empty(8 * n + 64, np.int64)
     interior = np.zeros(n, np.uint8)
     margin = r_list + 2.0 * cfg_f[F_SKIN]
     cand = np.empty(n, np.int64)
@@ -480,7 +474,7 @@ def run_chunk(
         if scheduled or not lists_ok:
             got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             while got < 0:
-                nb = np.empty(2 * (-got) + 64, np.int32)
+                nb = np.empty(2 * (-got) + 64, np.int64)
                 got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             lists_ok = True
             if has_leader:
@@ -513,14 +507,16 @@ def run_chunk(
         if has_leader:
             cl = c[ls]
             sl = s[ls]
-            _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 1)
-        _neighbour_sums(
-            x, y, c, s, nb_start, nb, interior, ls, leader_flag, L, R2, weight, mode, vx, vy
-        )
-        if has_leader:
-            _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag, 0)
+            _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag)
+        _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy)
         _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
-        _update(x, y, c, s, vx, vy, u1, noise_scale, v0, L, bin_scale, chord2, approx)
+        lead = (cl, sl, weight - 1.0, weight if mode == 1 else 0.0)
+        _update(
+            x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2,
+            approx,
+        )  # fmt: skip
+        for e in range(n_cand):  # clear the flags (positions have moved: no distance test)
+            leader_flag[cand[e]] = 0
         if has_leader:  # the leader keeps its heading
             c[ls] = cl
             s[ls] = sl
