@@ -238,11 +238,22 @@ def test_tracking_down_then_caught_up(tmp_path, dask_scheduler, mlflow_server):
     assert proc.returncode == 0, proc.stderr
     assert "12/12 runs stored" in proc.stdout
     assert "tracking disabled" in proc.stderr and "cascadesweep track" in proc.stderr
+    # the next submit, with the server back, computes nothing and catches tracking up
+    again = cli("submit", str(path), "--scheduler", dask_scheduler, "--tracking-uri",
+                mlflow_server, "--no-progress")  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert "(0 computed now)" in again.stdout
+    after_submit = mlflow_search(mlflow_server, "offline")
+    done = [rest_metrics(r).get("runs_done") for r in after_submit
+            if rest_tags(r).get("cascadesweep.role") == "cell"]  # fmt: skip
+    assert done == [3.0] * 8
+    # and `track` is idempotent: the same runs, no duplicates
     track = cli("track", str(path), "--tracking-uri", mlflow_server)
     assert track.returncode == 0, track.stderr
     runs = mlflow_search(mlflow_server, "offline")
     cells = [r for r in runs if rest_tags(r).get("cascadesweep.role") == "cell"]
     assert len(cells) == 8
+    assert [rest_tags(r).get("cascadesweep.role") for r in runs].count("sweep") == 1
     cfg = load_sweep(path)
     specs = plan_runs(cfg)
     for run in cells:
