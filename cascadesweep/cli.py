@@ -273,10 +273,15 @@ def sweep_ui(
         typer.echo(f"tracking is served by {cfg.tracking_uri}: open it in a browser")
         return
     typer.echo(f"MLflow UI for {cfg.name}: http://127.0.0.1:{port}  (Ctrl-C stops it)")
+    server = subprocess.Popen(cmd)
     try:
-        subprocess.run(cmd, check=False)
+        server.wait()
     except KeyboardInterrupt:
-        pass
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
 
 
 # --- scaling analysis (issue 4) --------------------------------------------------------
