@@ -53,7 +53,7 @@ import math
 import re
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
 from pydantic import (
@@ -111,8 +111,8 @@ class ThresholdRule(_Strict):
 class Grid(_Strict):
     """The sweep grid; every list must be non-empty and free of duplicates."""
 
-    L: list[int] = Field(min_length=1)
-    eta: list[float] = Field(min_length=1)
+    L: list[Annotated[int, Field(ge=2, le=4096)]] = Field(min_length=1)
+    eta: list[Annotated[float, Field(ge=0.0, le=1.0)]] = Field(min_length=1)
     thresholds: list[ThresholdRule] = Field(min_length=1)
     seeds: int | list[int] = Field(default=1, description="a count or an explicit list")
     target_avalanches: int | None = Field(default=None, ge=1)

@@ -62,6 +62,7 @@ def test_every_problem_reported_at_once_with_field_paths():
     for needle in (
         "grid.L.0",
         "'big'",
+        "grid.eta.1: Input should be less than or equal to 1",
         "grid.thresholds.0",
         "exactly one of",
         "grid.seeds",
@@ -76,7 +77,7 @@ def test_every_problem_reported_at_once_with_field_paths():
 
 
 def test_values_out_of_range_for_the_model_name_the_grid_point():
-    # eta = 1.7 passes the grid's type check but not the model: c*pi*eta >= pi and eta > 1
+    # eta = 0.5 is a valid noise but not with c = 2.5: c*pi*eta >= pi
     with pytest.raises(SweepConfigError) as info:
         parse_sweep(_text(grid={"L": [8], "eta": [0.5], "thresholds": [{"factor": 2.5}]}))
     msg = str(info.value)
