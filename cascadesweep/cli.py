@@ -134,23 +134,28 @@ def simulate_cmd(
 
 
 _SWEEP_FILE = typer.Argument(..., help="Sweep file (YAML).")
+_SCALE = typer.Option(
+    None, "--scale", help="Merge this entry of the file's `scales` section (e.g. paper)."
+)
 
 
 @app.command("validate")
-def sweep_validate(file: str = _SWEEP_FILE) -> None:
+def sweep_validate(file: str = _SWEEP_FILE, scale: str | None = _SCALE) -> None:
     """Check a sweep file; report every problem with its field path (submits nothing)."""
     from cascadesweep.sweep.cluster import check_scheduler
     from cascadesweep.sweep.config import ClusterKind, load_sweep
     from cascadesweep.sweep.plan import plan_runs
 
-    cfg = load_sweep(file)
+    cfg = load_sweep(file, scale)
     if cfg.cluster.kind is ClusterKind.ADDRESS and cfg.cluster.address is not None:
         check_scheduler(cfg.cluster.address)
     for note in cfg.warnings():
         typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
     specs = plan_runs(cfg)
     typer.echo(
-        f"{file}: valid sweep {cfg.name!r}: {len(cfg.grid.L)} L x {len(cfg.grid.eta)} eta x "
+        f"{file}: valid sweep {cfg.name!r}: "
+        + (f"{len(cfg.variants)} variants x " if cfg.multi_variant else "")
+        + f"{len(cfg.grid.L)} L x {len(cfg.grid.eta)} eta x "
         f"{len(cfg.grid.thresholds)} thresholds, {len(specs)} runs planned "
         f"({cfg.model.steps} recorded steps each); store {cfg.store}; tracking {cfg.tracking_uri}"
     )
@@ -159,6 +164,7 @@ def sweep_validate(file: str = _SWEEP_FILE) -> None:
 @app.command("submit")
 def sweep_submit(
     file: str = _SWEEP_FILE,
+    scale: str | None = _SCALE,
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Join a running Dask scheduler, tcp://HOST:PORT."
     ),
@@ -175,7 +181,7 @@ def sweep_submit(
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.runner import SweepInterrupted, run_sweep
 
-    cfg = load_sweep(file).with_overrides(
+    cfg = load_sweep(file, scale).with_overrides(
         scheduler=scheduler,
         workers=workers,
         tracking_uri=tracking_uri,
@@ -205,6 +211,7 @@ def sweep_submit(
 @app.command("status")
 def sweep_status(
     file: str = _SWEEP_FILE,
+    scale: str | None = _SCALE,
     verify: bool = typer.Option(False, "--verify", help="Also check every run's checksums."),
 ) -> None:
     """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
@@ -212,7 +219,7 @@ def sweep_status(
     from cascadesweep.sweep.plan import plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
 
-    cfg = load_sweep(file)
+    cfg = load_sweep(file, scale)
     store = RunStore(cfg.store)
     summaries = store.summaries() if store.exists() else {}
     specs = plan_runs(cfg, summaries)
@@ -220,12 +227,16 @@ def sweep_status(
     target = cfg.grid.target_avalanches
     typer.echo(f"sweep {cfg.name}  store {cfg.store}")
     header = f"{'L':>6} {'eta':>8} {'rule':>10} {'phi_th':>8} {'runs':>11} {'avalanches':>12}"
+    if cfg.multi_variant:
+        header = f"{'variant':>18} " + header
     typer.echo(header + ("  target" if target else ""))
     for c in cells:
         line = (
             f"{c.L:>6} {c.eta:>8g} {c.rule:>10} {c.threshold:>8.4f} "
             f"{f'{c.runs_done}/{c.runs_planned}':>11} {c.avalanches:>12}"
         )
+        if cfg.multi_variant:
+            line = f"{c.variant or '':>18} " + line
         if target:
             line += f"  {min(c.avalanches, target) * 100 // target:>3}%"
         typer.echo(line)
@@ -235,8 +246,9 @@ def sweep_status(
     if torn:
         typer.echo(f"torn groups (ignored, recomputed on submit): {len(torn)}")
     if verify:
-        bad = sorted(k for k in (s.key for s in specs if s.key in summaries)
-                     if not store.verify_run(k))
+        bad = sorted(
+            k for k in (s.key for s in specs if s.key in summaries) if not store.verify_run(k)
+        )
         typer.echo(f"checksums: {len(bad)} corrupted" + (": " + ", ".join(bad) if bad else ""))
         if bad:
             raise typer.Exit(1)
@@ -245,13 +257,14 @@ def sweep_status(
 @app.command("track")
 def sweep_track(
     file: str = _SWEEP_FILE,
+    scale: str | None = _SCALE,
     tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
 ) -> None:
     """Bring MLflow up to date from the store (after a tracking outage)."""
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.runner import track_sweep
 
-    cfg = load_sweep(file).with_overrides(tracking_uri=tracking_uri)
+    cfg = load_sweep(file, scale).with_overrides(tracking_uri=tracking_uri)
     tracker = track_sweep(cfg, echo=lambda m: typer.echo(m, err=True))
     typer.echo(f"tracking {cfg.tracking_uri} is up to date (sweep run {tracker.parent_run_id})")
 
@@ -259,6 +272,7 @@ def sweep_track(
 @app.command("ui")
 def sweep_ui(
     file: str = _SWEEP_FILE,
+    scale: str | None = _SCALE,
     port: int = typer.Option(5000, "--port", help="Port on 127.0.0.1."),
 ) -> None:
     """Open the MLflow UI on 127.0.0.1 for the sweep's tracking store."""
@@ -267,7 +281,7 @@ def sweep_ui(
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.tracking import ui_command
 
-    cfg = load_sweep(file)
+    cfg = load_sweep(file, scale)
     cmd = ui_command(cfg, port)
     if cmd is None:
         typer.echo(f"tracking is served by {cfg.tracking_uri}: open it in a browser")
@@ -290,6 +304,7 @@ def sweep_ui(
 @app.command("aggregate")
 def scaling_aggregate(
     file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    scale: str | None = _SCALE,
     n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
     collapse_boot: int = typer.Option(
         50, "--collapse-boot", help="Bootstrap replicates of each collapse."
@@ -307,11 +322,14 @@ def scaling_aggregate(
         raise InputError(
             f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
         )
-    cfg = load_sweep(file).with_overrides(
+    cfg = load_sweep(file, scale).with_overrides(
         tracking_uri=tracking_uri, track=False if no_track else None
     )
     report = run_aggregate(
-        cfg, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed,
+        cfg,
+        n_boot=n_boot,
+        collapse_boot=collapse_boot,
+        seed=seed,
         echo=lambda m: typer.echo(m, err=True),
     )
     for cell in report.cells:
@@ -322,6 +340,7 @@ def scaling_aggregate(
                 parts.append(f"{name}={row[name]:.3f}±{row.get(name + '_err', float('nan')):.3f}")
         typer.echo("  ".join(parts))
     typer.echo(f"{report.n_runs} runs; table {report.csv_path}; tracked: {report.tracked}")
+
 
 # --- tracked trajectories (issue 5) ----------------------------------------------------
 
@@ -426,6 +445,7 @@ def tracks_analyse(
 @app.command("report")
 def paper_report(
     file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    scale: str | None = _SCALE,
     out: str = typer.Option(..., "--out", help="Folder for the figures and summary.md."),
     n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
     collapse_boot: int = typer.Option(
@@ -442,13 +462,16 @@ def paper_report(
         raise InputError(
             f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
         )
-    cfg = load_sweep(file)
+    cfg = load_sweep(file, scale)
     result = build_report(
-        cfg, out, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed,
+        cfg,
+        out,
+        n_boot=n_boot,
+        collapse_boot=collapse_boot,
+        seed=seed,
         echo=lambda m: typer.echo(m, err=True),
     )
     typer.echo(f"{out}/summary.md: {len(result.figures)} figure files")
-
 
 
 def main() -> None:

@@ -83,15 +83,18 @@ class CellAnalysis:
     problems: list[str] = field(default_factory=list)
     status: str = "ok"
     data: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    variant: str = ""  # set in sweeps over several variants
 
     @property
     def key(self) -> str:
-        """The MLflow key of the cell's child run: ``eta=<eta>,rule=<rule>``."""
-        return f"eta={self.eta:g},rule={self.rule}"
+        """The MLflow key of the cell's child run: ``[variant=<v>,]eta=<eta>,rule=<rule>``."""
+        base = f"eta={self.eta:g},rule={self.rule}"
+        return f"variant={self.variant},{base}" if self.variant else base
 
     def row(self) -> dict[str, Any]:
         """One row of the exponents table (numbers, flags, problems)."""
-        out: dict[str, Any] = {
+        out: dict[str, Any] = {"variant": self.variant} if self.variant else {}
+        out |= {
             "eta": self.eta,
             "rule": self.rule,
             "threshold_rad": self.threshold,
@@ -238,6 +241,7 @@ def aggregate_catalogue(
     *,
     L_values: Sequence[float] | None = None,
     eta_values: Sequence[float] | None = None,
+    variant: str | None = None,
     n_boot: int = 200,
     collapse_boot: int = 50,
     seed: int = 0,
@@ -253,6 +257,9 @@ def aggregate_catalogue(
         ``(label, value)`` pairs: ``value(eta)`` is the rule's threshold in radians.
     L_values, eta_values
         Keep only these sizes / noises (default: all present).
+    variant
+        Keep only runs of this model variant (per-avalanche ``variant``), and
+        label the cells with it (default: every run, unlabelled).
     n_boot, collapse_boot, seed
         See :func:`analyse_cell`.
     """
@@ -271,6 +278,10 @@ def aggregate_catalogue(
     keep = np.ones(Lv.size, bool)
     if L_values is not None:
         keep &= np.isin(Lv, np.asarray(L_values, dtype=np.float64))
+    if variant is not None:
+        if "variant" not in avalanches.variables:
+            raise InputError("catalogue lacks the per-avalanche 'variant' to select runs by")
+        keep &= np.asarray(avalanches["variant"].values).astype(str) == variant
     etas = np.unique(ev[keep]) if eta_values is None else np.asarray(eta_values, np.float64)
     size = np.asarray(avalanches["size"].values)
     duration = np.asarray(avalanches["duration"].values)
@@ -280,20 +291,20 @@ def aggregate_catalogue(
         for label, value in rules:
             th = float(value(float(eta)))
             sel = keep & _matches(ev, float(eta)) & _matches(thr, th)
-            cells.append(
-                analyse_cell(
-                    size[sel],
-                    duration[sel],
-                    Lv[sel],
-                    runs[sel],
-                    eta=float(eta),
-                    rule=label,
-                    threshold=th,
-                    n_boot=n_boot,
-                    collapse_boot=collapse_boot,
-                    seed=seed,
-                )
+            cell = analyse_cell(
+                size[sel],
+                duration[sel],
+                Lv[sel],
+                runs[sel],
+                eta=float(eta),
+                rule=label,
+                threshold=th,
+                n_boot=n_boot,
+                collapse_boot=collapse_boot,
+                seed=seed,
             )
+            cell.variant = variant or ""
+            cells.append(cell)
     return cells
 
 
@@ -486,15 +497,26 @@ def run_aggregate(
     avalanches, per_run = store.load_catalogue()
     rules = [(r.label, r.value) for r in cfg.grid.thresholds]
     say(f"aggregate {cfg.name}: {int(per_run.sizes.get('run', 0))} complete runs from {cfg.store}")
-    cells = aggregate_catalogue(
-        avalanches,
-        rules,
-        L_values=cfg.grid.L,
-        eta_values=cfg.grid.eta,
-        n_boot=n_boot,
-        collapse_boot=collapse_boot,
-        seed=seed,
-    )
+    variants: list[str | None] = [v.value for v in cfg.variants] if cfg.multi_variant else [None]
+    if not cfg.multi_variant and "variant" in avalanches.variables:
+        # A store may hold runs of other sweeps (shared stores): keep this sweep's variant.
+        variants = [cfg.variants[0].value]
+    cells = []
+    for variant in variants:
+        found = aggregate_catalogue(
+            avalanches,
+            rules,
+            L_values=cfg.grid.L,
+            eta_values=cfg.grid.eta,
+            variant=variant,
+            n_boot=n_boot,
+            collapse_boot=collapse_boot,
+            seed=seed,
+        )
+        if not cfg.multi_variant:
+            for cell in found:
+                cell.variant = ""
+        cells.extend(found)
     for cell in cells:
         if cell.n_avalanches == 0:
             cell.status = "empty: no complete runs in this cell"

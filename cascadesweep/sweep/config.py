@@ -9,6 +9,8 @@ every problem at once, each with the dotted path of its field
     name: quickstart                 # experiment / store naming, [A-Za-z0-9_.-]
     description: ""
     grid:
+      variant: null                  # optional list of model variants (a grid axis);
+                                     #   null: the single model.variant
       L: [8, 12]                     # box sides
       eta: [0.1, 0.2]                # noise amplitudes
       thresholds:                    # threshold rules, each one of:
@@ -40,6 +42,13 @@ every problem at once, each with the dotted path of its field
       jobqueue: {}                   # kind=slurm/pbs: queue, account, cores, memory, ...
     retries: 2                       # re-tries of a failed run task
     chunk_steps: 10000               # simulate() streaming chunk (does not change results)
+    scales:                          # optional named overlays, chosen with --scale NAME:
+      paper:                         #   mappings merge key by key into the file,
+        grid: {L: [64, 128, 220]}    #   anything else replaces (lists included)
+
+Scales let one file carry a local and a cluster-sized version of the same sweep
+(``cascadesweep submit FILE --scale paper``); without ``--scale`` the file is
+used as written and ``scales`` is ignored.
 
 Default tracking: for a local store ``<dir>/<name>.zarr`` the tracking URI is
 ``sqlite:///<dir>/mlflow.db`` with artifacts in ``<dir>/mlartifacts``; for a
@@ -111,6 +120,9 @@ class ThresholdRule(_Strict):
 class Grid(_Strict):
     """The sweep grid; every list must be non-empty and free of duplicates."""
 
+    variant: list[Variant] | None = Field(
+        default=None, min_length=1, description="model variants (default: model.variant)"
+    )
     L: list[Annotated[int, Field(ge=2, le=4096)]] = Field(min_length=1)
     eta: list[Annotated[float, Field(ge=0.0, le=1.0)]] = Field(min_length=1)
     thresholds: list[ThresholdRule] = Field(min_length=1)
@@ -118,10 +130,10 @@ class Grid(_Strict):
     target_avalanches: int | None = Field(default=None, ge=1)
     max_seeds: int = Field(default=1000, ge=1)
 
-    @field_validator("L", "eta")
+    @field_validator("L", "eta", "variant")
     @classmethod
-    def _unique(cls, values: list[Any]) -> list[Any]:
-        if len(set(values)) != len(values):
+    def _unique(cls, values: list[Any] | None) -> list[Any] | None:
+        if values is not None and len(set(values)) != len(values):
             raise ValueError(f"duplicate values in {values}")
         return values
 
@@ -244,6 +256,7 @@ class SweepConfig(_Strict):
 
     _source_path: Path | None = PrivateAttr(default=None)
     _source_text: str = PrivateAttr(default="")
+    _scale: str | None = PrivateAttr(default=None)
 
     @field_validator("name")
     @classmethod
@@ -276,6 +289,11 @@ class SweepConfig(_Strict):
         return self._source_path
 
     @property
+    def scale(self) -> str | None:
+        """The scale merged in from the file's ``scales`` section, if any."""
+        return self._scale
+
+    @property
     def source_text(self) -> str:
         """The sweep file's text, as logged to MLflow."""
         return self._source_text
@@ -306,10 +324,23 @@ class SweepConfig(_Strict):
             data["tracking"]["enabled"] = track
         new = _validate(data, self._source_path)
         new._source_text = self._source_text
+        new._scale = self._scale
         return new
 
-    def simulation_params(self, L: int, eta: float, seed: int) -> SimulationParams:
-        """The :class:`SimulationParams` of one run of this sweep."""
+    @property
+    def variants(self) -> list[Variant]:
+        """The model variants of the sweep: ``grid.variant``, or ``[model.variant]``."""
+        return list(self.grid.variant) if self.grid.variant else [self.model.variant]
+
+    @property
+    def multi_variant(self) -> bool:
+        """True when the variant is a grid axis with more than one value."""
+        return len(self.variants) > 1
+
+    def simulation_params(
+        self, L: int, eta: float, seed: int, variant: Variant | str | None = None
+    ) -> SimulationParams:
+        """The :class:`SimulationParams` of one run of this sweep (default: first variant)."""
         m = self.model
         factors = sorted({r.factor for r in self.grid.thresholds if r.factor is not None})
         absolute = sorted({r.absolute for r in self.grid.thresholds if r.absolute is not None})
@@ -319,7 +350,7 @@ class SweepConfig(_Strict):
             rho=m.rho,
             R=m.R,
             v0=m.v0,
-            variant=m.variant,
+            variant=Variant(variant) if variant is not None else self.variants[0],
             leader_weight=m.leader_weight,
             perturb_every=m.perturb_every,
             perturb_amplitude=m.perturb_amplitude,
@@ -431,24 +462,79 @@ def _check_grid_points(cfg: SweepConfig) -> list[str]:
     return problems
 
 
-def parse_sweep(text: str, source: Path | None = None) -> SweepConfig:
-    """Validate a sweep from YAML text (paths relative to ``source``'s directory)."""
+def _merge(base: Any, overlay: Any) -> Any:
+    """Mappings merge key by key (recursively); anything else in ``overlay`` replaces."""
+    if isinstance(base, dict) and isinstance(overlay, dict):
+        out = dict(base)
+        for key, value in overlay.items():
+            out[key] = _merge(base.get(key), value) if key in base else value
+        return out
+    return overlay
+
+
+def apply_scale(data: Any, scale: str | None, source: Path | None = None) -> Any:
+    """Drop the ``scales`` section, merging the chosen one into the document first.
+
+    Raises
+    ------
+    SweepConfigError
+        ``scales`` is not a mapping of names to mappings, or ``scale`` is not one of them.
+    """
+    where = f" {source}" if source is not None else ""
+    if not isinstance(data, dict) or "scales" not in data:
+        if scale is not None:
+            raise SweepConfigError(f"sweep file{where} defines no scales (asked for {scale!r})")
+        return data
+    data = dict(data)
+    scales = data.pop("scales")
+    if not isinstance(scales, dict):
+        bad = [f"scales: expected a mapping of names to mappings, got {type(scales).__name__}"]
+    else:
+        bad = [
+            f"scales.{name}: expected a mapping, got {type(value).__name__}"
+            for name, value in scales.items()
+            if not isinstance(value, dict)
+        ]
+        bad += [
+            f"scales.{name}: a scale cannot define scales"
+            for name, value in scales.items()
+            if isinstance(value, dict) and "scales" in value
+        ]
+    if bad:
+        raise SweepConfigError(f"invalid sweep file{where}:\n  " + "\n  ".join(bad))
+    if scale is None:
+        return data
+    if scale not in scales:
+        raise SweepConfigError(
+            f"unknown scale {scale!r} in sweep file{where}; defined: {sorted(scales)}"
+        )
+    return _merge(data, scales[scale])
+
+
+def parse_sweep(text: str, source: Path | None = None, scale: str | None = None) -> SweepConfig:
+    """Validate a sweep from YAML text (paths relative to ``source``'s directory).
+
+    ``scale`` names an entry of the file's ``scales`` section to merge in first.
+    """
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise SweepConfigError(f"sweep file {source or ''} is not valid YAML: {exc}") from None
-    cfg = _validate(data, source)
+    cfg = _validate(apply_scale(data, scale, source), source)
     cfg._source_text = text
+    cfg._scale = scale
     return cfg
 
 
-def load_sweep(path: str | Path) -> SweepConfig:
+def load_sweep(path: str | Path, scale: str | None = None) -> SweepConfig:
     """Read and validate a sweep file.
 
     Parameters
     ----------
     path
         The YAML sweep file.
+    scale
+        Name of an entry of its ``scales`` section to merge in (default: none).
 
     Returns
     -------
@@ -467,4 +553,4 @@ def load_sweep(path: str | Path) -> SweepConfig:
         text = p.read_text()
     except OSError as exc:
         raise SweepConfigError(f"cannot read sweep file {p}: {exc.strerror}") from None
-    return parse_sweep(text, p.resolve())
+    return parse_sweep(text, p.resolve(), scale)

@@ -33,14 +33,18 @@ def run_key(params: SimulationParams) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:KEY_LENGTH]
 
 
-def group_id(L: int, eta: float) -> str:
-    """Identifier of an (L, eta) group, e.g. ``L=8,eta=0.1``."""
-    return f"L={L},eta={eta:g}"
+def group_id(L: int, eta: float, variant: str | None = None) -> str:
+    """Identifier of an (L, eta) group, e.g. ``L=8,eta=0.1``.
+
+    Sweeps over several variants prefix it: ``variant=fixed_leader,L=8,eta=0.1``.
+    """
+    base = f"L={L},eta={eta:g}"
+    return f"variant={variant},{base}" if variant else base
 
 
-def cell_id(L: int, eta: float, rule: str) -> str:
+def cell_id(L: int, eta: float, rule: str, variant: str | None = None) -> str:
     """Identifier of a cell (L, eta, threshold rule), e.g. ``L=8,eta=0.1,rule=c2.5``."""
-    return f"{group_id(L, eta)},rule={rule}"
+    return f"{group_id(L, eta, variant)},rule={rule}"
 
 
 @dataclass(frozen=True)
@@ -71,15 +75,24 @@ class RunSpec:
         return str(self.cell["group"])
 
 
-def make_spec(cfg: SweepConfig, L: int, eta: float, seed: int) -> RunSpec:
-    """The RunSpec of one (L, eta, seed) of a sweep."""
-    params = cfg.simulation_params(L, eta, seed)
+def _variant_label(cfg: SweepConfig, variant: str | None) -> str | None:
+    """The variant in ids: only for sweeps over several variants."""
+    if not cfg.multi_variant:
+        return None
+    return str(variant if variant is not None else cfg.variants[0].value)
+
+
+def make_spec(
+    cfg: SweepConfig, L: int, eta: float, seed: int, variant: str | None = None
+) -> RunSpec:
+    """The RunSpec of one (variant, L, eta, seed) of a sweep (default: its first variant)."""
+    params = cfg.simulation_params(L, eta, seed, variant)
     cell = {
         "L": L,
         "eta": eta,
         "variant": params.variant.value,
         "seed": seed,
-        "group": group_id(L, eta),
+        "group": group_id(L, eta, _variant_label(cfg, params.variant.value)),
         "rules": {r.label: r.value(eta) for r in cfg.grid.thresholds},
     }
     return RunSpec(key=run_key(params), params=params, cell=cell)
@@ -166,27 +179,38 @@ def plan_runs(
         size cells that have a ``target_avalanches``.
     """
     specs: list[RunSpec] = []
-    for L in cfg.grid.L:
-        for eta in cfg.grid.eta:
-            specs.extend(plan_group(cfg, L, eta, summaries))
+    for variant in cfg.variants:
+        for L in cfg.grid.L:
+            for eta in cfg.grid.eta:
+                specs.extend(plan_group(cfg, L, eta, summaries, variant.value))
     return specs
 
 
 def plan_group(
-    cfg: SweepConfig, L: int, eta: float, summaries: Mapping[str, Mapping[str, Any]] | None = None
+    cfg: SweepConfig,
+    L: int,
+    eta: float,
+    summaries: Mapping[str, Mapping[str, Any]] | None = None,
+    variant: str | None = None,
 ) -> list[RunSpec]:
-    """The RunSpecs of one (L, eta) group (see :func:`plan_group_seeds`)."""
+    """The RunSpecs of one (variant, L, eta) group (see :func:`plan_group_seeds`)."""
     summaries = summaries or {}
     completed: dict[int, Mapping[str, Any]] = {}
     if cfg.grid.target_avalanches is not None:
         # A stored run counts only if its key is this sweep's key for that seed.
-        for seed in _stored_seeds(cfg, L, eta, summaries):
-            completed[seed] = summaries[make_spec(cfg, L, eta, seed).key]
-    return [make_spec(cfg, L, eta, seed) for seed in plan_group_seeds(cfg, L, eta, completed)]
+        for seed in _stored_seeds(cfg, L, eta, summaries, variant):
+            completed[seed] = summaries[make_spec(cfg, L, eta, seed, variant).key]
+    return [
+        make_spec(cfg, L, eta, seed, variant) for seed in plan_group_seeds(cfg, L, eta, completed)
+    ]
 
 
 def _stored_seeds(
-    cfg: SweepConfig, L: int, eta: float, summaries: Mapping[str, Mapping[str, Any]]
+    cfg: SweepConfig,
+    L: int,
+    eta: float,
+    summaries: Mapping[str, Mapping[str, Any]],
+    variant: str | None = None,
 ) -> list[int]:
     candidates = sorted(
         {
@@ -195,7 +219,7 @@ def _stored_seeds(
             if int(s.get("L", -1)) == L and math.isclose(float(s.get("eta", -1.0)), eta)
         }
     )
-    return [seed for seed in candidates if make_spec(cfg, L, eta, seed).key in summaries]
+    return [seed for seed in candidates if make_spec(cfg, L, eta, seed, variant).key in summaries]
 
 
 @dataclass
@@ -213,10 +237,11 @@ class CellStatus:
     kernel_seconds: float = 0.0
     particle_updates: float = 0.0
     keys_done: list[str] = field(default_factory=list)
+    variant: str | None = None  # set in sweeps over several variants
 
     @property
     def cell_id(self) -> str:
-        return cell_id(self.L, self.eta, self.rule)
+        return cell_id(self.L, self.eta, self.rule, self.variant)
 
     @property
     def complete(self) -> bool:
@@ -232,20 +257,23 @@ def summarize_cells(
     cfg: SweepConfig, specs: Sequence[RunSpec], summaries: Mapping[str, Mapping[str, Any]]
 ) -> list[CellStatus]:
     """Per cell: runs done/planned, avalanches and dropped counts, kernel time."""
-    cells: dict[tuple[int, float, str], CellStatus] = {}
+    cells: dict[tuple[str | None, int, float, str], CellStatus] = {}
     for spec in specs:
         L, eta = spec.cell["L"], spec.cell["eta"]
+        variant = _variant_label(cfg, spec.cell["variant"])
         for rule in cfg.grid.thresholds:
-            k = (L, eta, rule.label)
+            k = (variant, L, eta, rule.label)
             if k not in cells:
-                cells[k] = CellStatus(L, eta, rule.label, rule.value(eta), runs_planned=0)
+                cells[k] = CellStatus(
+                    L, eta, rule.label, rule.value(eta), runs_planned=0, variant=variant
+                )
             cells[k].runs_planned += 1
         summary = summaries.get(spec.key)
         if summary is None:
             continue
         counts = rule_counts(summary, cfg.grid.thresholds, eta)
         for rule in cfg.grid.thresholds:
-            c = cells[(L, eta, rule.label)]
+            c = cells[(variant, L, eta, rule.label)]
             c.runs_done += 1
             c.avalanches += counts[rule.label][0]
             c.dropped += counts[rule.label][1]

@@ -231,7 +231,7 @@ def run_sweep(
                 bar.set_postfix(avalanches=report.avalanches)
             if group_pending[spec.group] == 0:
                 L, eta = spec.cell["L"], spec.cell["eta"]
-                group = plan_group(cfg, L, eta, summaries)
+                group = plan_group(cfg, L, eta, summaries, spec.cell["variant"])
                 inflight = {f_spec.key for f_spec in futures.values()}
                 extra = [
                     s

@@ -106,6 +106,7 @@ def run_summary(key: str, ds: xr.Dataset) -> dict[str, Any]:
         "L": int(attrs["L"]),
         "eta": float(attrs["eta"]),
         "seed": int(attrs["seed"]),
+        "variant": str(attrs.get("variant", "")),
         "thresholds": [float(t) for t in np.asarray(ds["threshold_value"].values)],
         "n_avalanches": [int(n) for n in np.asarray(ds["n_avalanches"].values)],
         "dropped": [int(n) for n in np.asarray(ds["dropped"].values)],

@@ -164,7 +164,7 @@ def get_sweep_run_id(client: Any, cfg: SweepConfig, create: bool = True) -> str 
         "thresholds": json.dumps([r.label for r in g.thresholds]),
         "seeds": json.dumps(g.seeds),
         "target_avalanches": str(g.target_avalanches),
-        "variant": m.variant.value,
+        "variant": ",".join(v.value for v in cfg.variants),
         "perturbations_per_run": str(m.perturbations),
         "perturb_every": str(m.perturb_every),
         "warmup": str(m.warmup),
@@ -364,7 +364,7 @@ class SweepTracker:
                         "eta": c.eta,
                         "rule": c.rule,
                         "threshold_rad": c.threshold,
-                        "variant": self.cfg.model.variant.value,
+                        "variant": c.variant or self.cfg.variants[0].value,
                     },
                     metrics={
                         "runs_done": c.runs_done,
