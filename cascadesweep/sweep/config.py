@@ -18,6 +18,7 @@ every problem at once, each with the dotted path of its field
         - absolute: 0.6              #   phi_th in radians
       seeds: 3                       # a count (0, 1, 2) or an explicit list
       target_avalanches: null        # per cell: add seeds until every rule holds it
+      target_rule: null              # or only this rule (its label, e.g. c2.5)
       max_seeds: 1000                # per (L, eta) when target_avalanches is set
     model:
       variant: perturbed_leader
@@ -128,6 +129,9 @@ class Grid(_Strict):
     thresholds: list[ThresholdRule] = Field(min_length=1)
     seeds: int | list[int] = Field(default=1, description="a count or an explicit list")
     target_avalanches: int | None = Field(default=None, ge=1)
+    target_rule: str | None = Field(
+        default=None, description="label of the rule the target counts (default: every rule)"
+    )
     max_seeds: int = Field(default=1000, ge=1)
 
     @field_validator("L", "eta", "variant")
@@ -157,6 +161,8 @@ class Grid(_Strict):
         labels = [r.label for r in self.thresholds]
         if len(set(labels)) != len(labels):
             raise ValueError(f"thresholds: duplicate rules {labels}")
+        if self.target_rule is not None and self.target_rule not in labels:
+            raise ValueError(f"target_rule {self.target_rule!r} is not one of the rules {labels}")
         return self
 
     @property

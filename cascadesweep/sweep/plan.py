@@ -130,8 +130,9 @@ def plan_group_seeds(
 
     Without ``target_avalanches`` these are the grid's seeds. With it, enough
     further seeds (continuing after the largest listed seed) are planned for
-    every threshold rule of the group to reach the target, estimated from the
-    avalanches per run of the ``completed`` runs (seed -> summary); with no
+    every threshold rule of the group (or only ``grid.target_rule``) to reach
+    the target, estimated from the avalanches per run of the ``completed``
+    runs (seed -> summary); with no
     run done yet the grid's seeds are the first batch. At most
     ``max_seeds`` (or the listed seeds, if more).
     """
@@ -147,7 +148,8 @@ def plan_group_seeds(
         for summary in done.values():
             for label, (n, _) in rule_counts(summary, cfg.grid.thresholds, eta).items():
                 totals[label] += n
-        have = min(totals.values())
+        rule = cfg.grid.target_rule
+        have = totals[rule] if rule is not None else min(totals.values())
         if have < target:
             per_run = have / n_done
             need = math.ceil((target - have) / per_run) if per_run > 0 else n_done

@@ -14,7 +14,8 @@ grid:
     - factor: 2.5
     - factor: 2.8
   seeds: 2
-  target_avalanches: 10000
+  target_avalanches: 10000    # per (L, eta) under the rule below: the issue's local floor
+  target_rule: c2.5           # 2.8 pi eta comes from the same runs with fewer avalanches
   max_seeds: 200
 model:
   variant: perturbed_leader
@@ -30,6 +31,7 @@ scales:
     grid:
       L: [32, 64, 128, 220]
       target_avalanches: 100000
+      target_rule: null       # the paper's floor under both rules
       max_seeds: 5000
     model:
       perturbations: 2000

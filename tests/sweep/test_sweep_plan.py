@@ -124,3 +124,21 @@ def test_summaries_of_other_sweeps_are_not_counted(tmp_path):
     spec = plan_runs(cfg)[0]
     alien = {**_summary(spec, [50, 50]), "key": "f" * 24}  # same L, eta, seed; another key
     assert [s.seed for s in plan_runs(cfg, {alien["key"]: alien})] == [0]
+
+
+def test_target_rule_counts_only_that_rule(tmp_path):
+    grid = {"L": [8], "eta": [0.1], "seeds": 2, "target_avalanches": 100, "target_rule": "abs1.4"}
+    cfg = load_sweep(write_sweep(tmp_path, grid=grid))
+    first = plan_runs(cfg)
+    # 30 per run under abs1.4 (the target's rule): 40 more needed -> 2 more seeds (4 in all),
+    # although c2.5 (10 per run) stays far below the target.
+    summaries = {s.key: _summary(s, [10, 30]) for s in first}
+    assert [s.seed for s in plan_runs(cfg, summaries)] == [0, 1, 2, 3]
+
+
+def test_target_rule_must_name_a_rule(tmp_path):
+    from cascadesweep.sweep.config import SweepConfigError
+
+    grid = {"L": [8], "eta": [0.1], "target_avalanches": 100, "target_rule": "c9"}
+    with pytest.raises(SweepConfigError, match="target_rule 'c9' is not one of the rules"):
+        load_sweep(write_sweep(tmp_path, grid=grid))
