@@ -61,9 +61,7 @@ def randomise_turning_angles(phi: np.ndarray, rng: np.random.Generator) -> np.nd
     return out
 
 
-def turn_probabilities(
-    phi: np.ndarray, thresholds: np.ndarray, per: str = "frame"
-) -> np.ndarray:
+def turn_probabilities(phi: np.ndarray, thresholds: np.ndarray, per: str = "frame") -> np.ndarray:
     """``q_i(phi_th)``: probability that individual ``i`` is active in a frame.
 
     Parameters

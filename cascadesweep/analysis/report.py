@@ -183,16 +183,20 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
             row.update(
                 phi_c=est.phi_c,
                 phi_c_err=est.phi_c_err,
+                phi_c_sys=est.phi_c_sys,
                 factor=est.in_units_of_pi_eta,
                 factor_err=est.err_in_units_of_pi_eta,
+                factor_sys=est.sys_in_units_of_pi_eta,
             )
             ax.axvline(est.phi_c / np.pi, color=col, lw=0.6, ls=":")
         except CascadesweepError as exc:
             row.update(
                 phi_c=float("nan"),
                 phi_c_err=float("nan"),
+                phi_c_sys=float("nan"),
                 factor=float("nan"),
                 factor_err=float("nan"),
+                factor_sys=float("nan"),
                 problem=str(exc),
             )
         rows.append(row)
@@ -208,8 +212,9 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
         f"![Fig. 4a]({name})",
         "",
         "φ_c is the smallest angle from which the perturbed leader's tail P(φ' > φ) stays at",
-        "least twice the fixed leader's (bootstrap over runs; the bin width is a floor on the",
-        f"error). The paper finds φ_c ≈ {PAPER_PHI_C_FACTOR} π η.",
+        "least twice the fixed leader's. First error: bootstrap over runs (the bin width is a",
+        "floor); second: half the change when the factor 2 becomes 1.33 or 3 (how much φ_c",
+        f"depends on the definition of departure). The paper finds φ_c ≈ {PAPER_PHI_C_FACTOR} π η.",
         "",
         "| η | variant | L | runs (perturbed/fixed) | φ_c (rad) | φ_c / (π η) | paper |",
         "|---|---|---|---|---|---|---|",
@@ -217,7 +222,8 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
     for r in rows:
         lines.append(
             f"| {r['eta']:g} | {r['variant']} | {r['L']} | {r['n_runs']}/{r['n_runs_fixed']} | "
-            f"{_fmt(r['phi_c'], r['phi_c_err'], 3)} | {_fmt(r['factor'], r['factor_err'])} | "
+            f"{_fmt(r['phi_c'], r['phi_c_err'], 3)} ± {_fmt(r['phi_c_sys'], None, 3)} | "
+            f"{_fmt(r['factor'], r['factor_err'], 3)} ± {_fmt(r['factor_sys'], None, 3)} | "
             f"{PAPER_PHI_C_FACTOR} |"
         )
     lines.append("")

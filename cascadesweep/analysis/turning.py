@@ -82,12 +82,18 @@ def _cutoff(pert: np.ndarray, fixed: np.ndarray, ratio: float, min_count: int) -
 
 @dataclass(frozen=True)
 class CutoffEstimate:
-    """The turning-angle cut-off with its bootstrap error."""
+    """The turning-angle cut-off with its bootstrap error and definition sensitivity.
+
+    ``phi_c_sys`` is half the spread of the cut-off when the tail ratio that
+    defines it is divided or multiplied by 1.5 (a systematic, not a statistical,
+    uncertainty: how much the number depends on what "departure" means).
+    """
 
     phi_c: float
     phi_c_err: float
     eta: float
     n_boot: int
+    phi_c_sys: float = float("nan")
 
     @property
     def in_units_of_pi_eta(self) -> float:
@@ -97,6 +103,10 @@ class CutoffEstimate:
     @property
     def err_in_units_of_pi_eta(self) -> float:
         return self.phi_c_err / (np.pi * self.eta) if self.eta > 0 else float("nan")
+
+    @property
+    def sys_in_units_of_pi_eta(self) -> float:
+        return self.phi_c_sys / (np.pi * self.eta) if self.eta > 0 else float("nan")
 
 
 def estimate_turning_cutoff(
@@ -150,7 +160,10 @@ def estimate_turning_cutoff(
     err = float(np.std(finite, ddof=1)) if finite.size > 1 else float("nan")
     # Bin width is a floor on the resolution.
     err = float(np.hypot(err if np.isfinite(err) else 0.0, np.pi / pert.shape[1] / np.sqrt(12)))
-    return CutoffEstimate(phi_c=value, phi_c_err=err, eta=eta, n_boot=n_boot)
+    lo = _cutoff(pert.sum(0), fix.sum(0), ratio / 1.5, min_count)
+    hi = _cutoff(pert.sum(0), fix.sum(0), ratio * 1.5, min_count)
+    sys = 0.5 * abs(hi - lo) if np.isfinite(lo) and np.isfinite(hi) else float("nan")
+    return CutoffEstimate(phi_c=value, phi_c_err=err, eta=eta, n_boot=n_boot, phi_c_sys=sys)
 
 
 def order_parameter_table(

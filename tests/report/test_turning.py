@@ -78,3 +78,20 @@ def test_order_parameter_table_groups_runs():
     )
     assert by[("fixed_leader", 8, 0.1)]["n_runs"] == 2
     assert len(rows) == 4
+
+
+def test_definition_sensitivity_is_reported_and_grows_with_a_soft_edge():
+    rng = np.random.default_rng(11)
+    eta, edge = 0.2, 2.0 * np.pi * 0.2
+    pert, fixed = _hists(rng, n_runs=6, n_per_run=40_000, edge=edge, tail_fraction=0.02)
+    est = estimate_turning_cutoff(pert, fixed, eta, n_boot=0)
+    # Analytic crossings of the tails at ratios 1.33 and 3 bracket the estimate at 2.
+    assert est.phi_c_sys > 0
+    frac = 0.02
+    a, b = (1 - frac) / edge, frac / np.pi
+
+    def crossing(r):  # (1-frac)(edge-phi)/edge + frac(pi-phi)/pi = r (edge-phi)/edge
+        return (1 - r) / (a + b - r / edge)
+
+    expected = 0.5 * abs(crossing(3.0) - crossing(2.0 / 1.5))
+    assert est.phi_c_sys == pytest.approx(expected, rel=0.2, abs=np.pi / 2000)
