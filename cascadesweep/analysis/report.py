@@ -527,6 +527,8 @@ def _standard_section(
     groups = []
     rows = []
     for lab, eta, th in _rules_of(a, sel_v):
+        if not lab.startswith("c"):
+            continue  # SF4 compares with the leader model's relative thresholds c pi eta
         for L in np.unique(a["L"][sel_v]):
             sel = sel_v & (a["eta"] == eta) & (a["L"] == L) & np.isclose(a["threshold"], th)
             if not sel.any():
