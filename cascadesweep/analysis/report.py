@@ -391,8 +391,8 @@ def _fss_section(
                 for L in Ls:
                     x, p = ccdf(a[var][sel][Lf == L])
                     ax.loglog(x, p, lw=1, label=f"L={L}")
-                ax.set_xlabel(var[0])
-                ax.set_ylabel(f"$P_c({var[0]})$")
+                ax.set_xlabel("s" if var == "size" else "t")
+                ax.set_ylabel("$P_c(s)$" if var == "size" else "$P_c(t)$")
                 ax.legend(fontsize=7)
             for ax, cres, xl in (
                 (axes[1, 0], cell.collapse_size, "s"),
