@@ -364,10 +364,14 @@ class RunStore:
         """Delete a torn group (and any stale marker): locally moved aside first."""
         if self.read_marker(key) is not None:
             return
+        self._delete(key, "torn")
+
+    def _delete(self, key: str, reason: str) -> None:
+        """Remove a run's marker, then its group; locally each is renamed aside first."""
         if self.local:
             for part in (COMPLETE, RUNS):
                 src = self.root / part / key
-                trash = self.root / TMP / f"torn-{part}-{key}-{uuid.uuid4().hex}"
+                trash = self.root / TMP / f"{reason}-{part}-{key}-{uuid.uuid4().hex}"
                 with contextlib.suppress(FileNotFoundError):
                     os.rename(src, trash)
                     shutil.rmtree(trash, ignore_errors=True)
@@ -413,18 +417,7 @@ class RunStore:
 
     def invalidate(self, key: str) -> None:
         """Forget a run (marker first, then its group) so the next submit recomputes it."""
-        if self.local:
-            for part in (COMPLETE, RUNS):
-                src = self.root / part / key
-                trash = self.root / TMP / f"drop-{part}-{key}-{uuid.uuid4().hex}"
-                with contextlib.suppress(FileNotFoundError):
-                    os.rename(src, trash)
-                    shutil.rmtree(trash, ignore_errors=True)
-        else:
-            for part in (COMPLETE, RUNS):
-                path = self._path(part, key)
-                if self.fs.exists(path):
-                    self.fs.rm(path, recursive=True)
+        self._delete(key, "drop")
 
     def load_catalogue(self, keys: Iterable[str] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
         """The concatenated avalanche table and the stacked per-run variables.
