@@ -61,15 +61,18 @@ def jobqueue_cluster(settings: ClusterSettings, **overrides: Any) -> Any:
         if value is not None:
             kwargs[name] = value
     kwargs.update(overrides)
+    if settings.kind not in (ClusterKind.SLURM, ClusterKind.PBS):
+        raise InputError(f"cluster.kind {settings.kind.value!r} is not a batch system")
+    try:
+        import dask_jobqueue
+    except ImportError:
+        raise InputError(
+            f"cluster.kind {settings.kind.value!r} needs dask-jobqueue: "
+            "pip install 'cascadesweep[slurm]'"
+        ) from None
     if settings.kind is ClusterKind.SLURM:
-        from dask_jobqueue import SLURMCluster
-
-        return SLURMCluster(**kwargs)
-    if settings.kind is ClusterKind.PBS:
-        from dask_jobqueue import PBSCluster
-
-        return PBSCluster(**kwargs)
-    raise InputError(f"cluster.kind {settings.kind.value!r} is not a batch system")
+        return dask_jobqueue.SLURMCluster(**kwargs)
+    return dask_jobqueue.PBSCluster(**kwargs)
 
 
 @contextlib.contextmanager
