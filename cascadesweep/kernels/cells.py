@@ -53,12 +53,13 @@ def cell_of(x, y, inv_h, nc):
 
 @njit(cache=True, inline="always")
 def min_image(d, L, half_L):
-    """Fold a coordinate difference of two positions in [0, L) into [-L/2, L/2]."""
-    if d > half_L:
-        d -= L
-    elif d < -half_L:
-        d += L
-    return d
+    """Fold a coordinate difference of two positions in [0, L) into [-L/2, L/2].
+
+    Written as two selects rather than branches so that inlined pair loops
+    stay branch-free.
+    """
+    d = d - L if d > half_L else d
+    return d + L if d < -half_L else d
 
 
 @njit(cache=True)
@@ -189,12 +190,8 @@ def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin
             interior[i] = 1 if inner else 0
             for r in range(nr):
                 for j in range(max(lo[r], i + 1), hi[r]):
-                    dx = x[j] - xi
-                    dx = dx - L if dx > half_L else dx
-                    dx = dx + L if dx < -half_L else dx
-                    dy = y[j] - yi
-                    dy = dy - L if dy > half_L else dy
-                    dy = dy + L if dy < -half_L else dy
+                    dx = min_image(x[j] - xi, L, half_L)
+                    dy = min_image(y[j] - yi, L, half_L)
                     nb[pos] = j
                     pos += 1 if dx * dx + dy * dy <= r2 else 0
     nb_start[n] = pos

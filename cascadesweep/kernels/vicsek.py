@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from cascadesweep.kernels.avalanches import advance_detector, censor_open
-from cascadesweep.kernels.cells import build_verlet, sort_into_cells
+from cascadesweep.kernels.cells import build_verlet, min_image, sort_into_cells
 from cascadesweep.kernels.rng import (
     STREAM_NOISE,
     STREAM_PERTURB,
@@ -199,12 +199,8 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
         else:
             for e in range(nb_start[i], nb_start[i + 1]):
                 j = nb[e]
-                dx = x[j] - xi
-                dx = dx - L if dx > half_L else dx
-                dx = dx + L if dx < -half_L else dx
-                dy = y[j] - yi
-                dy = dy - L if dy > half_L else dy
-                dy = dy + L if dy < -half_L else dy
+                dx = min_image(x[j] - xi, L, half_L)
+                dy = min_image(y[j] - yi, L, half_L)
                 m = 1.0 if dx * dx + dy * dy <= R2 else 0.0
                 ax += m * c[j]
                 ay += m * s[j]
@@ -223,12 +219,8 @@ def _leader_candidates(x, y, ls, L, r_list, cand):
     yl = y[ls]
     m = 0
     for i in range(x.shape[0]):
-        dx = xl - x[i]
-        dx = dx - L if dx > half_L else dx
-        dx = dx + L if dx < -half_L else dx
-        dy = yl - y[i]
-        dy = dy - L if dy > half_L else dy
-        dy = dy + L if dy < -half_L else dy
+        dx = min_image(xl - x[i], L, half_L)
+        dy = min_image(yl - y[i], L, half_L)
         cand[m] = i
         m += 1 if dx * dx + dy * dy <= r2 else 0
     return m
@@ -307,12 +299,8 @@ def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag):
     for e in range(n_cand):
         i = cand[e]
         # the same squared distance as the pair test of pass 1 (folding is symmetric)
-        dx = xl - x[i]
-        dx = dx - L if dx > half_L else dx
-        dx = dx + L if dx < -half_L else dx
-        dy = yl - y[i]
-        dy = dy - L if dy > half_L else dy
-        dy = dy + L if dy < -half_L else dy
+        dx = min_image(xl - x[i], L, half_L)
+        dy = min_image(yl - y[i], L, half_L)
         if dx * dx + dy * dy <= R2:
             leader_flag[i] = 1
 
