@@ -105,7 +105,8 @@ _C4, _C6, _C8, _C10, _C12, _C14, _C16, _C18 = (
 @njit(cache=True, inline="always")
 def sincos(a):
     """``(sin a, cos a)`` for ``|a| <= 2 pi``, within ~1 ulp of libm; branch-free."""
-    k = math.floor(a * _TWO_OVER_PI + 0.5)
+    # np.floor stays a float (math.floor returns an int: a scalar round trip per lane)
+    k = np.floor(a * _TWO_OVER_PI + 0.5)
     r = (a - k * _PIO2_HI) - k * _PIO2_LO
     r2 = r * r
     ps = _S13 + r2 * (_S15 + r2 * _S17)
@@ -116,7 +117,7 @@ def sincos(a):
     pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
     pc = _C4 + r2 * (_C6 + r2 * pc)
     cp = 1.0 - 0.5 * r2 + r2 * r2 * pc
-    q = k - 4.0 * math.floor(0.25 * k)  # quadrant 0, 1, 2, 3 (as a float)
+    q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0, 1, 2, 3 (as a float)
     odd = q == 1.0 or q == 3.0
     s1 = cp if odd else sp
     c1 = sp if odd else cp
@@ -185,7 +186,7 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
         ax = vx[i] + ci
         ay = vy[i] + si
         if interior[i]:  # no pair of i can wrap: the minimum image is the identity
-            for e in range(nb_start[i], nb_start[i + 1]):
+            for e in range(nb_start[i], nb_start[i + 1]):  # unsigned: no wraparound
                 j = nb[e]
                 dx = x[j] - xi
                 dy = y[j] - yi
@@ -197,7 +198,7 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
                 vx[j] += m * ci
                 vy[j] += m * si
         else:
-            for e in range(nb_start[i], nb_start[i + 1]):
+            for e in range(nb_start[i], nb_start[i + 1]):  # unsigned: no wraparound
                 j = nb[e]
                 dx = min_image(x[j] - xi, L, half_L)
                 dy = min_image(y[j] - yi, L, half_L)
@@ -425,8 +426,8 @@ def run_chunk(
     approx = scratch_f[3]
     bin_scale = n_bins / math.pi
     u1 = bits.view(np.float64)
-    nb_start = np.zeros(n + 1, np.int64)
-    nb = np.empty(8 * n + 64, np.int64)
+    nb_start = np.zeros(n + 1, np.uint64)  # unsigned offsets and slots (cells.py)
+    nb = np.empty(8 * n + 64, np.uint32)
     interior = np.zeros(n, np.uint8)
     margin = r_list + 2.0 * cfg_f[F_SKIN]
     cand = np.empty(n, np.int64)
@@ -462,7 +463,7 @@ def run_chunk(
         if scheduled or not lists_ok:
             got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             while got < 0:
-                nb = np.empty(2 * (-got) + 64, np.int64)
+                nb = np.empty(2 * (-got) + 64, np.uint32)
                 got = build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin)
             lists_ok = True
             if has_leader:

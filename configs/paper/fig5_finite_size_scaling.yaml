@@ -13,8 +13,8 @@ grid:
     - factor: 2.5
     - factor: 2.8
   seeds: 2
-  target_avalanches: 10000    # per (L, eta) under the rule below: the issue's local floor
-  target_rule: c2.5           # 2.8 pi eta comes from the same runs with fewer avalanches
+  target_avalanches: 10000    # per (L, eta) under every threshold rule: the issue's local floor
+  target_rule: null          # both rules reach the target (2.8 pi eta needs ~2-4x the runs)
   max_seeds: 200
 model:
   variant: perturbed_leader
