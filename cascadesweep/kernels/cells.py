@@ -124,13 +124,13 @@ def stencil_slices(q, nc, cell_start, lo, hi):
 def sort_into_cells(x, y, c, s, ids, L, nc, cell_start):
     """Stable counting sort of the particle arrays into cell order, in place.
 
-    Fills ``cell_start`` (int64[nc * nc + 1]) and returns ``order`` with
-    ``new[k] = old[order[k]]``.
+    Fills ``cell_start`` (int64[nc * nc + 1]) and returns ``order`` (uint64)
+    with ``new[k] = old[order[k]]``.
     """
     n = x.shape[0]
     inv_h = nc / L
     ncell = nc * nc
-    cells = np.empty(n, np.int64)
+    cells = np.empty(n, np.uint64)
     count = np.zeros(ncell + 1, np.int64)
     for i in range(n):
         q = cell_of(x[i], y[i], inv_h, nc)
@@ -140,7 +140,7 @@ def sort_into_cells(x, y, c, s, ids, L, nc, cell_start):
         count[q + 1] += count[q]
     for q in range(ncell + 1):
         cell_start[q] = count[q]
-    order = np.empty(n, np.int64)
+    order = np.empty(n, np.uint64)
     for i in range(n):
         q = cells[i]
         order[count[q]] = i

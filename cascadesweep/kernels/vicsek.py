@@ -126,11 +126,37 @@ def sincos(a):
     return s1, c1
 
 
+# |a| <= pi/4 (1 - 1e-9) rounds to quadrant k = 0 in sincos: there r = a exactly
+_QUARTER_SAFE = 0.25 * math.pi * (1.0 - 1e-9)
+
+
+@njit(cache=True, inline="always")
+def sincos_quarter(a):
+    """:func:`sincos` for ``|a| <= _QUARTER_SAFE``: the same bits, no quadrant reduction."""
+    r2 = a * a
+    ps = _S13 + r2 * (_S15 + r2 * _S17)
+    ps = _S7 + r2 * (_S9 + r2 * (_S11 + r2 * ps))
+    ps = _S3 + r2 * (_S5 + r2 * ps)
+    sp = a + a * r2 * ps
+    pc = _C14 + r2 * (_C16 + r2 * _C18)
+    pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
+    pc = _C4 + r2 * (_C6 + r2 * pc)
+    cp = 1.0 - 0.5 * r2 + r2 * r2 * pc
+    return sp, cp
+
+
 @njit(cache=True)
 def sincos_array(a, out_sin, out_cos):
     """Vector form of :func:`sincos` (tests)."""
     for i in range(a.shape[0]):
         out_sin[i], out_cos[i] = sincos(a[i])
+
+
+@njit(cache=True)
+def sincos_quarter_array(a, out_sin, out_cos):
+    """Vector form of :func:`sincos_quarter` (tests)."""
+    for i in range(a.shape[0]):
+        out_sin[i], out_cos[i] = sincos_quarter(a[i])
 
 
 @njit(cache=True, inline="always")
@@ -166,12 +192,17 @@ def _is_perturbation(step, variant, warmup, every):
 
 
 @njit(cache=True, nogil=True)
-def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
+def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy, ids, key, bits):
     """Pass 1: the neighbour part of ``V_i`` of every particle into ``vx, vy``.
 
     Half lists: each pair is tested once, from its lower slot, and added to
     both ends, so every particle's neighbours are summed in ascending slot
     order (own term at its place), the same order a full list would give.
+
+    Also draws the noise of this step (``bits[i]``, the bits of ``1 + u`` for
+    particle ``ids[i]`` under ``key``): integer hashing that runs beside the
+    floating-point pair loop almost for free, where a separate pass costs
+    more (the vectorised 64-bit multiplies are slow on AVX2).
     """
     n = x.shape[0]
     half_L = 0.5 * L
@@ -179,6 +210,7 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy):
         vx[i] = 0.0
         vy[i] = 0.0
     for i in range(n):
+        bits[i] = uniform_bits(key, ids[i])
         xi = x[i]
         yi = y[i]
         ci = c[i]
@@ -227,18 +259,57 @@ def _leader_candidates(x, y, ls, L, r_list, cand):
     return m
 
 
-@njit(cache=True, nogil=True)
-def _noise_bits(ids, key, bits):
-    """Pass 2a: the noise uniform of every particle (as the bits of 1 + u)."""
-    for i in range(ids.shape[0]):
-        bits[i] = uniform_bits(key, ids[i])
+@njit(cache=True, inline="always")
+def _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale, chord2, approx):
+    """Particle ``i`` of pass 2, given the sine and cosine of its noise angle."""
+    cl, sl, w_in, w_out = lead
+    w = w_in if leader_flag[i] else w_out
+    ax = vx[i] + w * cl
+    ay = vy[i] + w * sl
+    norm2 = ax * ax + ay * ay
+    nonzero = norm2 > 0.0
+    inv = 1.0 / math.sqrt(norm2 if nonzero else 1.0)
+    ux = ax * inv if nonzero else 1.0  # angle(0) = 0, as atan2(0, 0)
+    uy = ay * inv if nonzero else 0.0
+    cnew = ux * ca - uy * sa
+    snew = uy * ca + ux * sa
+    ci = c[i]
+    si = s[i]
+    ddc = cnew - ci
+    dds = snew - si
+    chord2[i] = ddc * ddc + dds * dds
+    # phi = atan2(|e x e'|, e . e') from an octant-reduced polynomial (Estrin's scheme:
+    # a shorter dependency chain than Horner's; only the bin estimate uses it)
+    dot = ci * cnew + si * snew
+    crs = abs(ci * snew - si * cnew)
+    adot = abs(dot)
+    low = crs <= adot
+    num = crs if low else adot
+    den = adot if low else crs
+    tq = num / (den if den > 0.0 else 1.0)
+    t2 = tq * tq
+    t4 = t2 * t2
+    p = tq * ((_P1 + t2 * _P3) + t4 * ((_P5 + t2 * _P7) + t4 * _P9))
+    base = p if low else 0.5 * math.pi - p
+    phi = math.pi - base if dot < 0.0 else base
+    approx[i] = phi * bin_scale
+    xx = x[i] + v0 * ci
+    yy = y[i] + v0 * si
+    xx = xx + L if xx < 0.0 else xx
+    xx = xx - L if xx >= L else xx
+    yy = yy + L if yy < 0.0 else yy
+    yy = yy - L if yy >= L else yy
+    x[i] = xx
+    y[i] = yy
+    c[i] = cnew
+    s[i] = snew
 
 
 @njit(cache=True, nogil=True)
 def _update(
     x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2, approx
 ):
-    """Pass 2b (branch-free, vectorisable): leader term, new headings, turns, moves.
+    """Pass 2 (branch-free, vectorised): leader term, new headings, turns, moves.
 
     ``lead = (cos, sin, w_in, w_out)``: the leader's heading and the weight it
     is added with to ``V_i`` where ``leader_flag[i]`` is set (it is a
@@ -247,48 +318,21 @@ def _update(
 
     ``chord2[i] = |e(t+1) - e(t)|^2 = 4 sin^2(phi / 2)`` (exact, monotone in
     phi); ``approx[i]`` estimates ``phi * bin_scale`` to within 1.3e-5 bin_scale.
+
+    Noise angles up to pi/4 (``eta < 1/4``) take :func:`sincos_quarter`, the
+    same bits as :func:`sincos` there without its quadrant reduction.
     """
-    cl, sl, w_in, w_out = lead
-    for i in range(x.shape[0]):
-        w = w_in if leader_flag[i] else w_out
-        ax = vx[i] + w * cl
-        ay = vy[i] + w * sl
-        norm2 = ax * ax + ay * ay
-        nonzero = norm2 > 0.0
-        inv = 1.0 / math.sqrt(norm2 if nonzero else 1.0)
-        ux = ax * inv if nonzero else 1.0  # angle(0) = 0, as atan2(0, 0)
-        uy = ay * inv if nonzero else 0.0
-        sa, ca = sincos(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
-        cnew = ux * ca - uy * sa
-        snew = uy * ca + ux * sa
-        ci = c[i]
-        si = s[i]
-        ddc = cnew - ci
-        dds = snew - si
-        chord2[i] = ddc * ddc + dds * dds
-        # phi = atan2(|e x e'|, e . e') from an octant-reduced polynomial
-        dot = ci * cnew + si * snew
-        crs = abs(ci * snew - si * cnew)
-        adot = abs(dot)
-        low = crs <= adot
-        num = crs if low else adot
-        den = adot if low else crs
-        tq = num / (den if den > 0.0 else 1.0)
-        t2 = tq * tq
-        p = tq * (_P1 + t2 * (_P3 + t2 * (_P5 + t2 * (_P7 + t2 * _P9))))
-        base = p if low else 0.5 * math.pi - p
-        phi = math.pi - base if dot < 0.0 else base
-        approx[i] = phi * bin_scale
-        xx = x[i] + v0 * ci
-        yy = y[i] + v0 * si
-        xx = xx + L if xx < 0.0 else xx
-        xx = xx - L if xx >= L else xx
-        yy = yy + L if yy < 0.0 else yy
-        yy = yy - L if yy >= L else yy
-        x[i] = xx
-        y[i] = yy
-        c[i] = cnew
-        s[i] = snew
+    n = x.shape[0]
+    if noise_scale <= _QUARTER_SAFE:
+        for i in range(n):
+            sa, ca = sincos_quarter(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
+            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
+                        chord2, approx)  # fmt: skip
+    else:
+        for i in range(n):
+            sa, ca = sincos(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
+            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
+                        chord2, approx)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -307,28 +351,47 @@ def _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag):
 
 
 @njit(cache=True, nogil=True)
-def _histogram_turns(chord2, approx, ls, edge_chord2, hist):
-    """Add every follower's turn of this frame to the turning-angle histogram.
+def _frame_reductions(c, s, chord2, approx, ls, thr_chord2, counts, edge_chord2, hist, histogram):
+    """Pass 3: polarization sums, active counts and (if ``histogram``) the turning histogram.
 
-    ``approx`` estimates ``phi B / pi`` to within 0.0083 bins; only where it
-    lies within ``_BIN_MARGIN`` of an edge is the bin settled by exact
-    comparisons of the squared chord with the edges' squared chords
-    ``4 sin^2(edge / 2)`` (``edge_chord2[0] = 0``: no turn falls below bin 0).
-    Written out in the loop: a helper function here costs six times as much.
+    Returns ``(sum cos, sum sin)`` over every particle. ``counts[k]`` becomes
+    the number of followers (not slot ``ls``) with ``chord2 > thr_chord2[k]``
+    (thresholds ascending). Histogram: ``approx`` estimates ``phi B / pi`` to
+    within 0.0083 bins; only where it lies within ``_BIN_MARGIN`` of an edge
+    is the bin settled by exact comparisons of the squared chord with the
+    edges' squared chords ``4 sin^2(edge / 2)`` (``edge_chord2[0] = 0``: no
+    turn falls below bin 0). Written out in the loop: a helper function here
+    costs six times as much.
     """
+    n_thr = thr_chord2.shape[0]
+    for k in range(n_thr):
+        counts[k] = 0
     top = hist.shape[0] - 0.5
     last = hist.shape[0] - 1
-    for i in range(chord2.shape[0]):
-        a = min(max(approx[i], 0.0), top)
-        b = int(a)
-        frac = a - b
-        if frac < _BIN_MARGIN or frac > 1.0 - _BIN_MARGIN:
-            if chord2[i] < edge_chord2[b]:
-                b -= 1
-            elif b < last and chord2[i] >= edge_chord2[b + 1]:
-                b += 1
-        if i != ls:  # the leader's own turn never counts
-            hist[b] += 1
+    sum_c = 0.0
+    sum_s = 0.0
+    for i in range(c.shape[0]):
+        sum_c += c[i]
+        sum_s += s[i]
+        if i == ls:  # the leader's own turn never counts
+            continue
+        ch = chord2[i]
+        for k in range(n_thr):
+            if ch > thr_chord2[k]:
+                counts[k] += 1
+            else:
+                break
+        if histogram:
+            a = min(max(approx[i], 0.0), top)
+            b = int(a)
+            frac = a - b
+            if frac < _BIN_MARGIN or frac > 1.0 - _BIN_MARGIN:
+                if ch < edge_chord2[b]:
+                    b -= 1
+                elif b < last and ch >= edge_chord2[b + 1]:
+                    b += 1
+            hist[np.uint64(b)] += 1  # unsigned: no wraparound code
+    return sum_c, sum_s
 
 
 @njit(cache=True, nogil=True)
@@ -497,8 +560,8 @@ def run_chunk(
             cl = c[ls]
             sl = s[ls]
             _mark_leader_neighbours(x, y, cand, n_cand, ls, L, R2, leader_flag)
-        _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy)
-        _noise_bits(ids, stream_key(seed, STREAM_NOISE, step), bits)
+        noise_key = stream_key(seed, STREAM_NOISE, step)
+        _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy, ids, noise_key, bits)
         lead = (cl, sl, weight - 1.0, weight if mode == 1 else 0.0)
         _update(
             x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2,
@@ -511,23 +574,9 @@ def run_chunk(
             s[ls] = sl
 
         # 4. turning angles of the followers and the streaming reductions
-        for k in range(n_thr):
-            counts[k] = 0
-        sum_c = 0.0
-        sum_s = 0.0
-        for i in range(n):
-            sum_c += c[i]
-            sum_s += s[i]
-            if i == ls:
-                continue
-            ch = chord2[i]
-            for k in range(n_thr):
-                if ch > thr_chord2[k]:
-                    counts[k] += 1
-                else:
-                    break
-        if recording:
-            _histogram_turns(chord2, approx, ls, edge_chord2, hist)
+        sum_c, sum_s = _frame_reductions(
+            c, s, chord2, approx, ls, thr_chord2, counts, edge_chord2, hist, recording
+        )
 
         if recording:
             if frame == 0 and warmup > 0:
