@@ -7,7 +7,11 @@ import pytest
 from scipy import stats
 
 from cascadesweep.kernels.rng import STREAM_NOISE, uniforms
-from cascadesweep.kernels.vicsek import sincos_array
+from cascadesweep.kernels.vicsek import (
+    _QUARTER_SAFE,
+    sincos_array,
+    sincos_quarter_array,
+)
 
 MASK = (1 << 64) - 1
 GOLDEN = 0x9E3779B97F4A7C15
@@ -62,3 +66,14 @@ def test_sincos_matches_libm_to_the_last_bits(rng):
     sincos_array(a, s, c)
     assert np.max(np.abs(s - np.sin(a))) < 5e-16
     assert np.max(np.abs(c - np.cos(a))) < 5e-16
+
+
+def test_sincos_quarter_gives_the_bits_of_sincos_up_to_pi_over_4(rng):
+    # the kernels take sincos_quarter for eta < 1/4 and promise the same bits as sincos
+    lim = _QUARTER_SAFE
+    a = np.concatenate([rng.uniform(-lim, lim, 200_000), [-lim, lim, 0.0, -0.0, 1e-300]])
+    s, c, sq, cq = (np.empty_like(a) for _ in range(4))
+    sincos_array(a, s, c)
+    sincos_quarter_array(a, sq, cq)
+    assert np.array_equal(s.view(np.uint64), sq.view(np.uint64))
+    assert np.array_equal(c.view(np.uint64), cq.view(np.uint64))

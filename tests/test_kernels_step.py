@@ -123,11 +123,12 @@ VARIANT_CASES = [
 
 @pytest.mark.parametrize("case", VARIANT_CASES, ids=lambda c: "-".join(map(str, c.values())))
 @pytest.mark.parametrize("step", [0, 1])  # step 0 perturbs the leader, step 1 does not
-def test_one_step_matches_oracle(rng, case, step):
+@pytest.mark.parametrize("eta", [0.15, 0.35])  # noise angles within pi/4 take sincos_quarter
+def test_one_step_matches_oracle(rng, case, step, eta):
     n, L = 300, 16
     thresholds = (0.2, 0.5, 1.5, 2.9)
     params = SimulationParams(
-        L=L, rho=n / L**2, eta=0.35, warmup=0, steps=10, perturb_every=2,
+        L=L, rho=n / L**2, eta=eta, warmup=0, steps=10, perturb_every=2,
         thresholds=thresholds, threshold_factors=(), seed=7, **case,
     )  # fmt: skip
     x, y, theta = configuration(rng, n, L)
