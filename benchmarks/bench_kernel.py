@@ -1,11 +1,16 @@
 """Kernel throughput: particle-updates per second, one thread, against a NumPy/SciPy baseline.
 
 Perturbed leader, 4 thresholds, eta = 0.2, at L = 32, 64, 128, 220 (N = L^2),
-after JIT warm-up and 300 steps into the run; medians of several repeats. The
-cost per particle grows with the mean number of neighbours, which rises as the
-flock condenses over a run (printed for each size at the end). The
-baseline is the same step written with NumPy and scipy.spatial.cKDTree
-(periodic box), measured in the same run. Also peak memory (ru_maxrss of a
+after JIT warm-up; medians of several repeats, in two states:
+
+* fresh: the first steps from a uniform random start, where every size has
+  the same density and neighbour statistics (the test of cost linear in N);
+* steady: after the warm-up of a sweep run (5000 steps), the production rate.
+  The cost per particle grows with the neighbours per particle (printed), and
+  small boxes condense into denser clusters than large ones.
+
+The baseline is the same step written with NumPy and scipy.spatial.cKDTree
+(periodic box) from a uniform start, measured in the same run. Also peak memory (ru_maxrss of a
 fresh subprocess) of a whole run at 10^4 and 10^6 steps at L = 16.
 
 Run:  NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_kernel.py [--quick]
@@ -34,8 +39,8 @@ from cascadesweep.model import Simulation, make_params
 THRESHOLDS = dict(thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8))
 
 
-def params_for(L: int, steps: int = 10**7, warmup: int = 0):
-    return make_params(L=L, eta=0.2, steps=steps, warmup=warmup, seed=1, **THRESHOLDS)
+def params_for(L: int, steps: int = 10**7, warmup: int = 0, seed: int = 1):
+    return make_params(L=L, eta=0.2, steps=steps, warmup=warmup, seed=seed, **THRESHOLDS)
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -45,10 +50,42 @@ def _timed(fn) -> tuple[float, float]:
     return time.process_time() - c0, time.perf_counter() - w0
 
 
-def kernel_rate(L: int, repeats: int, seconds: float) -> tuple[float, float, float]:
-    """Median particle-updates per CPU second and per wall second; neighbours at the end."""
+FRESH_STEPS = 200
+
+
+def fresh_rate(L: int, repeats: int, seconds: float) -> tuple[float, float]:
+    """Median rate over the first FRESH_STEPS steps from a uniform random start.
+
+    Every size then sees the same density and neighbour statistics, so the
+    ratio between sizes measures how the cost scales with N alone. Each
+    repeat runs enough fresh simulations (seeds differ) to last ~``seconds``.
+    Returns (particle-updates per CPU second, neighbours per particle at the end).
+    """
+    Simulation(params_for(L)).advance(2)  # JIT warm-up
+    n = L * L
+    per_sim = n * FRESH_STEPS
+    count = max(1, int(seconds * 2e7 / per_sim))
+    rates, nbrs = [], []
+    for r in range(repeats):
+        sims = [Simulation(params_for(L, seed=1000 * r + k + 1)) for k in range(count)]
+
+        def run(sims=sims) -> None:
+            for sim in sims:
+                sim.advance(FRESH_STEPS)
+
+        cpu, _ = _timed(run)
+        rates.append(count * per_sim / cpu)
+        nbrs.append(neighbours_per_particle(sims[-1]))
+    return float(np.median(rates)), float(np.median(nbrs))
+
+
+def steady_rate(L: int, repeats: int, seconds: float, warmup: int) -> tuple[float, float, float]:
+    """Median rate after ``warmup`` steps (the production state of a sweep run).
+
+    Returns (updates per CPU second, per wall second, neighbours per particle at the end).
+    """
     sim = Simulation(params_for(L))
-    sim.advance(300)  # JIT warm-up and out of the initial disorder
+    sim.advance(warmup)
     n = sim.params.n_particles
     cpu, _ = _timed(lambda: sim.advance(20))
     steps = max(20, int(seconds / max(cpu / 20, 1e-6)))
@@ -145,26 +182,39 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer, shorter repeats")
     ap.add_argument("--sizes", type=int, nargs="*", default=[32, 64, 128, 220])
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--warmup", type=int, default=None, help="steps before the steady rate")
     args = ap.parse_args()
     repeats, seconds = (3, 0.5) if args.quick else (5, 2.0)
+    if args.warmup is None:
+        args.warmup = 1000 if args.quick else 5000
     warnings.simplefilter("ignore")
     threads = os.environ["NUMBA_NUM_THREADS"]
     print(f"one thread (NUMBA_NUM_THREADS={threads}), {repeats} repeats of ~{seconds:g} s, medians")
     print("perturbed leader, eta = 0.2, 4 thresholds")
     print("M/s = million particle-updates per CPU second (wall-clock rate in brackets)")
-    header = f"{'L':>5} {'N':>7} {'kernel M/s':>18} {'numpy M/s':>10} {'ratio':>7}"
-    print(header + f" {'neighbours':>10}")
-    rates = {}
+    print(f"fresh: the first {FRESH_STEPS} steps from a uniform start (same density at every L)")
+    print(f"steady: after {args.warmup} steps, as in a sweep run (small boxes condense)")
+    print("ratio: fresh kernel rate / NumPy+cKDTree rate (both from a uniform start)")
+    header = (
+        f"{'L':>5} {'N':>7} {'fresh M/s':>10} {'nbrs':>5} {'steady M/s':>18} {'nbrs':>6}"
+        f" {'numpy M/s':>10} {'ratio':>6}"
+    )
+    print(header)
+    fresh, steady = {}, {}
     for L in args.sizes:
-        k, k_wall, nbrs = kernel_rate(L, repeats, seconds)
+        f, f_nbrs = fresh_rate(L, repeats, seconds)
+        k, k_wall, nbrs = steady_rate(L, repeats, seconds, args.warmup)
         b = numpy_rate(L, repeats, seconds / 2)
-        rates[L] = k
+        fresh[L], steady[L] = f, k
         print(
-            f"{L:5d} {L * L:7d} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f}) {b / 1e6:10.3f} "
-            f"{k / b:7.1f} {nbrs:10.2f}"
+            f"{L:5d} {L * L:7d} {f / 1e6:10.2f} {f_nbrs:5.2f} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f})"
+            f" {nbrs:6.2f} {b / 1e6:10.3f} {f / b:6.1f}"
         )
-    if 32 in rates and 220 in rates:
-        print(f"rate(L=220) / rate(L=32) = {rates[220] / rates[32]:.3f} (1 = cost linear in N)")
+    if 32 in fresh and 220 in fresh:
+        print(
+            f"rate(L=220) / rate(L=32): fresh {fresh[220] / fresh[32]:.3f} (1 = cost linear in N), "
+            f"steady {steady[220] / steady[32]:.3f} (the L=32 box holds denser clusters)"
+        )
     if not args.no_memory:
         small, n_small = peak_memory_kib(10**4)
         big, n_big = peak_memory_kib(10**5 if args.quick else 10**6)

@@ -25,13 +25,24 @@ How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15,
   added in ascending slot order, so the sums do not depend on the lists'
   content, only on the true neighbours: a run gives the same bits however it
   is chunked or resumed;
+* the pair loop indexes with unsigned integers (no negative-index
+  wraparound code per access) and draws the step's noise for each particle
+  as it goes (integer hashing that overlaps the floating-point pair work);
 * ``angle(V) + eta xi`` is a rotation of ``V / |V|`` by the noise angle, whose
   sine and cosine come from a Taylor polynomial accurate to the last bit
-  (:func:`sincos`), in a branch-free pass the compiler vectorises;
+  (:func:`sincos`; without its quadrant reduction when ``eta < 1/4``, same
+  bits), in a branch-free pass the compiler vectorises;
 * the turning angle is compared through its squared chord:
   ``phi > phi_th`` iff ``|e(t+1) - e(t)|^2 > 4 sin^2(phi_th / 2)``; its
   histogram bin comes from a polynomial estimate of ``phi``, settled by exact
-  squared-chord comparisons where the estimate is near a bin edge.
+  squared-chord comparisons where the estimate is near a bin edge; counts,
+  histogram and polarization sums share one pass.
+
+Per particle and step at L = 64 (one core of the 2-core AMD EPYC these were
+tuned on, ~50 ns in all from a uniform start): pair loop and noise ~18 ns,
+heading pass ~16, list rebuilds and re-sorts ~10, reductions ~3.5. The pair
+loop and the rebuilds grow with the neighbours per particle; condensed
+states cost more.
 
 Variant codes: see ``STANDARD`` ... ``SWITCHING_LEADER`` below.
 """
