@@ -10,8 +10,10 @@ after JIT warm-up; medians of several repeats, in two states:
   small boxes condense into denser clusters than large ones.
 
 The baseline is the same step written with NumPy and scipy.spatial.cKDTree
-(periodic box) from a uniform start, measured in the same run. Also peak memory (ru_maxrss of a
-fresh subprocess) of a whole run at 10^4 and 10^6 steps at L = 16.
+(periodic box) from a uniform start, measured in the same run. Also the peak
+memory of a whole run at 10^4 and 10^6 steps at L = 16 in a fresh subprocess:
+resident size sampled at every chunk after the JIT (compiling can dominate the
+process's ru_maxrss, also printed).
 
 Run:  NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_kernel.py [--quick]
 Prints figures; asserts nothing about timings.
@@ -160,21 +162,28 @@ def numpy_rate(L: int, repeats: int, seconds: float) -> float:
 
 
 _MEMORY_CHILD = """
-import resource, sys, warnings
+import os, resource, sys, warnings
 from cascadesweep.model import make_params, simulate
 steps = int(sys.argv[1])
-ds = simulate(make_params(L=16, eta=0.2, steps=steps, warmup=1000, seed=2,
-                          thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8)))
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, ds.sizes["avalanche"])
+kw = dict(L=16, eta=0.2, warmup=1000, seed=2, thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8))
+simulate(make_params(steps=100, **kw))  # JIT compile or cache load first: its peak is not the run's
+page = os.sysconf("SC_PAGE_SIZE")
+peak = [0]
+def sample(done, total):
+    with open("/proc/self/statm") as f:
+        peak[0] = max(peak[0], int(f.read().split()[1]) * page // 1024)
+ds = simulate(make_params(steps=steps, **kw), progress=sample)
+print(peak[0], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, ds.sizes["avalanche"])
 """
 
 
-def peak_memory_kib(steps: int) -> tuple[int, int]:
+def peak_memory_kib(steps: int) -> tuple[int, int, int]:
+    """(peak RSS sampled at every chunk of the run, process ru_maxrss, avalanches), KiB."""
     out = subprocess.run(
         [sys.executable, "-c", _MEMORY_CHILD, str(steps)],
         capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip
-    return int(out[0]), int(out[1])
+    return int(out[0]), int(out[1]), int(out[2])
 
 
 def main() -> None:
@@ -216,12 +225,16 @@ def main() -> None:
             f"steady {steady[220] / steady[32]:.3f} (the L=32 box holds denser clusters)"
         )
     if not args.no_memory:
-        small, n_small = peak_memory_kib(10**4)
-        big, n_big = peak_memory_kib(10**5 if args.quick else 10**6)
-        big_steps = "1e5" if args.quick else "1e6"
-        print(f"peak RSS, L=16: 1e4 steps {small / 1024:.1f} MiB ({n_small} avalanches), "
-              f"{big_steps} steps {big / 1024:.1f} MiB ({n_big} avalanches), "
-              f"ratio {big / small:.3f}")  # fmt: skip
+        big_steps = 10**5 if args.quick else 10**6
+        (small, small_max, n_small), (big, big_max, n_big) = (
+            peak_memory_kib(s) for s in (10**4, big_steps)
+        )
+        print(
+            f"peak RSS during a run at L=16 (sampled every chunk, after the JIT): 1e4 steps "
+            f"{small / 1024:.1f} MiB ({n_small} avalanches), {big_steps:.0e} steps "
+            f"{big / 1024:.1f} MiB ({n_big} avalanches), ratio {big / small:.3f}; "
+            f"process maxrss {small_max / 1024:.1f} / {big_max / 1024:.1f} MiB"
+        )
 
 
 if __name__ == "__main__":
