@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -394,15 +395,23 @@ def _fss_section(
                 ax.set_xlabel("s" if var == "size" else "t")
                 ax.set_ylabel("$P_c(s)$" if var == "size" else "$P_c(t)$")
                 ax.legend(fontsize=7)
-            for ax, cres, xl in (
-                (axes[1, 0], cell.collapse_size, "s"),
-                (axes[1, 1], cell.collapse_duration, "t"),
+            from matplotlib.ticker import NullFormatter
+
+            for ax, cres, xl, attr in (
+                (axes[1, 0], cell.collapse_size, "s", "collapse_size"),
+                (axes[1, 1], cell.collapse_duration, "t", "collapse_duration"),
             ):
                 if cres is None:
-                    ax.text(0.5, 0.5, "no collapse", ha="center", transform=ax.transAxes)
+                    why = [p.split(": ", 1)[1] for p in cell.problems if p.startswith(attr)]
+                    text = "no collapse" + (":\n" + textwrap.fill(why[0], 40) if why else "")
+                    ax.text(0.5, 0.5, text, ha="center", va="center", fontsize=8,
+                            transform=ax.transAxes)  # fmt: skip
+                    ax.set_axis_off()
                     continue
                 for (X, Y), lam in zip(cres.rescaled(), cres.control, strict=True):
                     ax.loglog(X, Y, "o-", ms=2, lw=0.7, label=f"L={lam:g}")
+                # less than a decade of X: unlabelled minor ticks, or their labels overlap
+                ax.xaxis.set_minor_formatter(NullFormatter())
                 ax.set_xlabel(f"${xl} / L^{{{cres.exponent:.2f}}}$")
                 ax.set_ylabel(f"$L^{{a}} P_c({xl})$")
                 ax.set_title(
