@@ -178,7 +178,7 @@ def build_verlet(x, y, L, nc, cell_start, r_list, nb_start, nb, interior, margin
     zero = np.uint64(0)
     lo = np.empty(MAX_RANGES, np.int64)
     hi = np.empty(MAX_RANGES, np.int64)
-    pos = 0
+    pos = np.int64(0)
     overflow = False
     for q in range(nc * nc):
         a0 = cell_start[q]
