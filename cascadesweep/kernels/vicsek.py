@@ -114,20 +114,25 @@ _C4, _C6, _C8, _C10, _C12, _C14, _C16, _C18 = (
 
 
 @njit(cache=True, inline="always")
+def _sincos_poly(r):
+    """Taylor polynomials (Horner) of ``(sin r, cos r)`` for ``|r| <= pi/4``."""
+    r2 = r * r
+    ps = _S13 + r2 * (_S15 + r2 * _S17)
+    ps = _S7 + r2 * (_S9 + r2 * (_S11 + r2 * ps))
+    ps = _S3 + r2 * (_S5 + r2 * ps)
+    pc = _C14 + r2 * (_C16 + r2 * _C18)
+    pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
+    pc = _C4 + r2 * (_C6 + r2 * pc)
+    return r + r * r2 * ps, 1.0 - 0.5 * r2 + r2 * r2 * pc
+
+
+@njit(cache=True, inline="always")
 def sincos(a):
     """``(sin a, cos a)`` for ``|a| <= 2 pi``, within ~1 ulp of libm; branch-free."""
     # np.floor stays a float (math.floor returns an int: a scalar round trip per lane)
     k = np.floor(a * _TWO_OVER_PI + 0.5)
     r = (a - k * _PIO2_HI) - k * _PIO2_LO
-    r2 = r * r
-    ps = _S13 + r2 * (_S15 + r2 * _S17)
-    ps = _S7 + r2 * (_S9 + r2 * (_S11 + r2 * ps))
-    ps = _S3 + r2 * (_S5 + r2 * ps)
-    sp = r + r * r2 * ps
-    pc = _C14 + r2 * (_C16 + r2 * _C18)
-    pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
-    pc = _C4 + r2 * (_C6 + r2 * pc)
-    cp = 1.0 - 0.5 * r2 + r2 * r2 * pc
+    sp, cp = _sincos_poly(r)
     q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0, 1, 2, 3 (as a float)
     odd = q == 1.0 or q == 3.0
     s1 = cp if odd else sp
@@ -144,16 +149,7 @@ _QUARTER_SAFE = 0.25 * math.pi * (1.0 - 1e-9)
 @njit(cache=True, inline="always")
 def sincos_quarter(a):
     """:func:`sincos` for ``|a| <= _QUARTER_SAFE``: the same bits, no quadrant reduction."""
-    r2 = a * a
-    ps = _S13 + r2 * (_S15 + r2 * _S17)
-    ps = _S7 + r2 * (_S9 + r2 * (_S11 + r2 * ps))
-    ps = _S3 + r2 * (_S5 + r2 * ps)
-    sp = a + a * r2 * ps
-    pc = _C14 + r2 * (_C16 + r2 * _C18)
-    pc = _C8 + r2 * (_C10 + r2 * (_C12 + r2 * pc))
-    pc = _C4 + r2 * (_C6 + r2 * pc)
-    cp = 1.0 - 0.5 * r2 + r2 * r2 * pc
-    return sp, cp
+    return _sincos_poly(a)
 
 
 @njit(cache=True)
