@@ -41,3 +41,10 @@ FORCE = typer.Option(
     "--force",
     help="Accept more runs than the file's max_runs and more local workers than CPUs.",
 )
+SETS = typer.Option(
+    [],
+    "--set",
+    metavar="KEY=VALUE",
+    help="Override a field of the sweep file, the value read as YAML (repeatable), "
+    "e.g. --set grid.eta=[0.2] --set model.perturbations=20; validated like the file.",
+)

@@ -10,6 +10,7 @@ from cascadesweep.cli._options import (
     SCALE,
     SCHEDULER,
     SELECTION,
+    SETS,
     WINDOW,
     WORKERS,
 )
@@ -20,6 +21,7 @@ from cascadesweep.params import Selection
 def scaling_aggregate(
     file: str = typer.Argument(..., help="Sweep file (YAML)."),
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
     collapse_boot: int = typer.Option(
         50, "--collapse-boot", help="Bootstrap replicates of each collapse."
@@ -48,7 +50,7 @@ def scaling_aggregate(
         raise InputError(
             f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
         )
-    cfg = load_sweep(file, scale).with_overrides(
+    cfg = load_sweep(file, scale, sets=sets).with_overrides(
         tracking_uri=tracking_uri,
         track=False if no_track else None,
         selection=selection,

@@ -10,6 +10,7 @@ from cascadesweep.cli._options import (
     OVERWRITE,
     SCALE,
     SCHEDULER,
+    SETS,
     WINDOW,
     WORKERS,
 )
@@ -20,6 +21,7 @@ from cascadesweep.params import Selection
 def paper_report(
     file: str = typer.Argument(..., help="Sweep file (YAML)."),
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     out: str = typer.Option(..., "--out", help="Folder for the figures and summary.md."),
     n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
     collapse_boot: int = typer.Option(
@@ -53,7 +55,7 @@ def paper_report(
             f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
         )
     check_output_location(out, "--out", exists_ok=overwrite, allow_url=False)
-    cfg = load_sweep(file, scale).with_overrides(
+    cfg = load_sweep(file, scale, sets=sets).with_overrides(
         window=window_value(window), scheduler=scheduler, workers=workers
     )
     result = build_report(

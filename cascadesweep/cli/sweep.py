@@ -12,6 +12,7 @@ from cascadesweep.cli._options import (
     SCALE,
     SCHEDULER,
     SELECTION,
+    SETS,
     SWEEP_FILE,
     TRACKING_URI,
     WINDOW,
@@ -25,6 +26,7 @@ from cascadesweep.params import Selection
 def sweep_validate(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     scheduler: str | None = SCHEDULER,
     workers: int | None = WORKERS,
     tracking_uri: str | None = TRACKING_URI,
@@ -35,7 +37,13 @@ def sweep_validate(
     from cascadesweep.sweep.runner import load_submission
 
     cfg = load_submission(
-        file, scale, scheduler=scheduler, workers=workers, tracking_uri=tracking_uri, force=force
+        file,
+        scale,
+        sets=sets,
+        scheduler=scheduler,
+        workers=workers,
+        tracking_uri=tracking_uri,
+        force=force,
     )
     for note in cfg.warnings():
         typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
@@ -53,6 +61,7 @@ def sweep_validate(
 def sweep_submit(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     scheduler: str | None = SCHEDULER,
     workers: int | None = WORKERS,
     tracking_uri: str | None = TRACKING_URI,
@@ -67,7 +76,7 @@ def sweep_submit(
     from cascadesweep.sweep import runner
 
     cfg = runner.load_submission(
-        file, scale, scheduler=scheduler, workers=workers, tracking_uri=tracking_uri,
+        file, scale, sets=sets, scheduler=scheduler, workers=workers, tracking_uri=tracking_uri,
         track=False if no_track else None, force=force,
     )  # fmt: skip
     for note in cfg.warnings():
@@ -94,6 +103,7 @@ def sweep_submit(
 def sweep_status(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     verify: bool = typer.Option(False, "--verify", help="Also check every run's checksums."),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
@@ -104,7 +114,7 @@ def sweep_status(
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
 
-    cfg = load_sweep(file, scale, force=force).with_overrides(
+    cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(
         selection=selection, window=window_value(window)
     )
     store = RunStore(cfg.store, cfg.store_options)
@@ -157,6 +167,7 @@ def sweep_export(
     file: str = SWEEP_FILE,
     out: str = typer.Option(..., "--out", help="The zip file to write (a Zarr zip store)."),
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     traces: bool = typer.Option(
         True, "--traces/--no-traces", help="Keep the activity traces (--no-traces: smaller)."
     ),
@@ -168,7 +179,7 @@ def sweep_export(
     from cascadesweep.sweep.portable import ExportError, export_runs
     from cascadesweep.sweep.store import RunStore
 
-    cfg = load_sweep(file, scale)
+    cfg = load_sweep(file, scale, sets=sets)
     store = RunStore(cfg.store, cfg.store_options)
     if not store.exists():
         raise ExportError(f"export: the sweep's store {cfg.store} does not exist (submit first)")
@@ -186,13 +197,14 @@ def sweep_import(
     archive: str = typer.Argument(..., help="A zip written by `cascadesweep export`."),
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
 ) -> None:
     """Verify an export and merge its runs into the sweep's store (missing ones only)."""
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.portable import import_runs
     from cascadesweep.sweep.store import RunStore
 
-    cfg = load_sweep(file, scale)
+    cfg = load_sweep(file, scale, sets=sets)
     report = import_runs(archive, RunStore(cfg.store, cfg.store_options))
     note = f" (exported from sweep {report.sweep})" if report.sweep != cfg.name else ""
     typer.echo(
@@ -205,6 +217,7 @@ def sweep_import(
 def sweep_sync(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     tracking_uri: str | None = TRACKING_URI,
     force: bool = FORCE,
 ) -> None:
@@ -212,7 +225,7 @@ def sweep_sync(
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.runner import track_sweep
 
-    cfg = load_sweep(file, scale, force=force).with_overrides(tracking_uri=tracking_uri)
+    cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(tracking_uri=tracking_uri)
     tracker = track_sweep(cfg, echo=lambda m: typer.echo(m, err=True))
     typer.echo(f"tracking {cfg.tracking_uri} is up to date (sweep run {tracker.parent_run_id})")
 
@@ -226,6 +239,7 @@ app.command("track", cls=Command, hidden=True, help="Old name of `sync` (one mor
 def sweep_ui(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    sets: list[str] = SETS,
     port: int = typer.Option(5000, "--port", help="Port on 127.0.0.1."),
     open_browser: bool = typer.Option(False, "--open", help="Open the runs table in a browser."),
 ) -> None:
@@ -233,6 +247,8 @@ def sweep_ui(
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.ui import run_ui
 
-    code = run_ui(load_sweep(file, scale), port, open_browser=open_browser, echo=typer.echo)
+    code = run_ui(
+        load_sweep(file, scale, sets=sets), port, open_browser=open_browser, echo=typer.echo
+    )
     if code:
         raise typer.Exit(code)

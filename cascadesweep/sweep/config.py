@@ -78,6 +78,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -110,6 +111,7 @@ from cascadesweep.sweep.document import (
     read_sweep_text,
     read_yaml,
 )
+from cascadesweep.sweep.overrides import apply_overrides, name_overrides, parse_override
 from cascadesweep.sweep.settings import (
     ClusterKind,
     ClusterSettings,
@@ -342,6 +344,7 @@ class SweepConfig(_Strict):
     _source_path: Path | None = PrivateAttr(default=None)
     _source_text: str = PrivateAttr(default="")
     _scale: str | None = PrivateAttr(default=None)
+    _sets: tuple[str, ...] = PrivateAttr(default=())
     _force: bool = PrivateAttr(default=False)
 
     @field_validator("store")
@@ -425,6 +428,11 @@ class SweepConfig(_Strict):
         return self._scale
 
     @property
+    def sets(self) -> tuple[str, ...]:
+        """The ``--set KEY=VALUE`` overrides merged into the file, in order."""
+        return self._sets
+
+    @property
     def source_text(self) -> str:
         """The sweep file's text, as logged to MLflow."""
         return self._source_text
@@ -473,8 +481,7 @@ class SweepConfig(_Strict):
                 if option is not None:
                     text = text.replace(f"  {field}: ", f"  {field} ({option}): ")
             raise SweepConfigError(text) from None
-        new._source_text = self._source_text
-        new._scale = self._scale
+        new._source_text, new._scale, new._sets = self._source_text, self._scale, self._sets
         return new
 
     @property
@@ -581,7 +588,7 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
     try:
         cfg = SweepConfig.model_validate(data)
     except ValidationError as exc:
-        problems.extend(format_errors(exc))
+        problems.extend(format_errors(exc, model=SweepConfig))
     if cfg is not None:
         too_many = None if force else _check_run_count(cfg)
         if too_many:
@@ -635,21 +642,32 @@ def _check_grid_points(cfg: SweepConfig) -> list[str]:
 
 
 def parse_sweep(
-    text: str, source: Path | None = None, scale: str | None = None, *, force: bool = False
+    text: str,
+    source: Path | None = None,
+    scale: str | None = None,
+    *,
+    force: bool = False,
+    sets: Sequence[str] = (),
 ) -> SweepConfig:
     """Validate a sweep from YAML text (paths relative to ``source``'s directory).
 
     ``scale`` names an entry of the file's ``scales`` section to merge in
-    first; ``force`` skips the ``max_runs`` limit.
+    first, then each ``KEY=VALUE`` of ``sets`` (:mod:`cascadesweep.sweep.overrides`);
+    ``force`` skips the ``max_runs`` limit.
     """
-    data = read_yaml(text, source)
-    cfg = _validate(apply_scale(data, scale, source), source, force=force)
-    cfg._source_text = text
-    cfg._scale = scale
+    overrides = [parse_override(s) for s in sets]
+    data = apply_overrides(apply_scale(read_yaml(text, source), scale, source), overrides)
+    try:
+        cfg = _validate(data, source, force=force)
+    except SweepConfigError as exc:
+        raise SweepConfigError(name_overrides(str(exc), overrides)) from None
+    cfg._source_text, cfg._scale, cfg._sets = text, scale, tuple(sets)
     return cfg
 
 
-def load_sweep(path: str | Path, scale: str | None = None, *, force: bool = False) -> SweepConfig:
+def load_sweep(
+    path: str | Path, scale: str | None = None, *, force: bool = False, sets: Sequence[str] = ()
+) -> SweepConfig:
     """Read and validate a sweep file.
 
     Parameters
@@ -660,6 +678,8 @@ def load_sweep(path: str | Path, scale: str | None = None, *, force: bool = Fals
         Name of an entry of its ``scales`` section to merge in (default: none).
     force
         Accept a grid that plans more than ``max_runs`` runs.
+    sets
+        ``KEY=VALUE`` overrides (``grid.eta=[0.2]``), merged after the scale.
 
     Returns
     -------
@@ -675,4 +695,4 @@ def load_sweep(path: str | Path, scale: str | None = None, *, force: bool = Fals
     """
     p = Path(path)
     text = read_sweep_text(p)
-    return parse_sweep(text, p.resolve(), scale, force=force)
+    return parse_sweep(text, p.resolve(), scale, force=force, sets=sets)

@@ -12,16 +12,25 @@ its field path and the value given.
 
 from __future__ import annotations
 
+import difflib
 import re
+import typing
 from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from cascadesweep.errors import InputError
 
-__all__ = ["SweepConfigError", "apply_scale", "format_errors", "read_sweep_text", "read_yaml"]
+__all__ = [
+    "SweepConfigError",
+    "apply_scale",
+    "did_you_mean",
+    "format_errors",
+    "read_sweep_text",
+    "read_yaml",
+]
 
 
 class SweepConfigError(InputError):
@@ -33,7 +42,11 @@ def read_sweep_text(path: Path) -> str:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise SweepConfigError(f"cannot read sweep file {path}: {exc.strerror}") from None
+        hint = ""
+        if isinstance(exc, FileNotFoundError) and path.parent.is_dir():
+            names = [p.name for p in path.parent.iterdir() if p.suffix in (".yaml", ".yml")]
+            hint = did_you_mean(path.name, names)
+        raise SweepConfigError(f"cannot read sweep file {path}: {exc.strerror}{hint}") from None
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -146,8 +159,40 @@ def _is_union_tag(part: object) -> bool:
     )
 
 
-def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
-    """One line per problem of a validation error: ``field.path: message (got value)``."""
+def _model_at(model: Any, loc: tuple[Any, ...]) -> Any:
+    """The pydantic model class that holds the field at ``loc`` (``None`` if not found)."""
+    for part in loc:
+        if isinstance(part, int) or _is_union_tag(part):
+            continue
+        fields = getattr(model, "model_fields", None)
+        if fields is None or part not in fields:
+            return None
+        model = _first_model(fields[part].annotation)
+    return model
+
+
+def _first_model(annotation: Any) -> Any:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _first_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def did_you_mean(word: str, choices: Any) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``choices`` (difflib), or an empty string."""
+    close = difflib.get_close_matches(word, [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def format_errors(exc: ValidationError, prefix: str = "", model: Any = None) -> list[str]:
+    """One line per problem of a validation error: ``field.path: message (got value)``.
+
+    With the ``model`` class that was validated, an unknown key names the
+    closest known key of its mapping (``did you mean 'perturbations'?``).
+    """
     lines = []
     seen: set[str] = set()
     for err in exc.errors():
@@ -156,6 +201,9 @@ def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
+            holder = _model_at(model, tuple(err["loc"][:-1])) if model is not None else None
+            if holder is not None:
+                msg += did_you_mean(str(err["loc"][-1]), holder.model_fields)
         if err["type"] == "value_error":
             # a model-level check names its own field first ("security: ..."): join the paths
             msg = msg.removeprefix("Value error, ")

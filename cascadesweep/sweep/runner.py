@@ -25,7 +25,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -366,9 +366,13 @@ def load_submission(
     scale: str | None = None,
     *,
     force: bool = False,
+    sets: Sequence[str] = (),
     **overrides: Any,
 ) -> SweepConfig:
     """Load a sweep file with command-line ``overrides`` and run the submit pre-flight.
+
+    ``sets`` are ``KEY=VALUE`` overrides of the file's fields
+    (:mod:`cascadesweep.sweep.overrides`), ``overrides`` those of the named options.
 
     Raises
     ------
@@ -380,7 +384,7 @@ def load_submission(
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.preflight import check_submit_ready
 
-    cfg = load_sweep(path, scale, force=force).with_overrides(**overrides)
+    cfg = load_sweep(path, scale, force=force, sets=sets).with_overrides(**overrides)
     check_submit_ready(cfg, force=force)
     return cfg
 

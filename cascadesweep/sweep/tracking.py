@@ -10,7 +10,8 @@ Layout in MLflow
 * one **experiment** per sweep, named after the sweep (``cfg.name``);
 * one **parent run** per sweep, tags ``cascadesweep.sweep=<name>`` and
   ``cascadesweep.role=sweep``; the sweep file is its artifact
-  ``config/<file name>``, the resolved config ``config/resolved.json``;
+  ``config/<file name>``, the resolved config ``config/resolved.json`` (and the ``--set``
+  overrides, ``config/overrides.txt``);
 * one **child run** per sweep cell (L, eta, threshold rule), tags
   ``mlflow.parentRunId``, ``cascadesweep.role=cell`` and
   ``cascadesweep.cell=L=8,eta=0.1,rule=c2.5``; params L, eta, rule,
@@ -516,6 +517,10 @@ class SweepTracker:
         log_text_artifact(self.client, self.parent_run_id, name, text, "config")
         resolved = json.dumps(self.cfg.model_dump(mode="json"), indent=2)
         log_text_artifact(self.client, self.parent_run_id, "resolved.json", resolved, "config")
+        if self.cfg.sets:
+            log_text_artifact(
+                self.client, self.parent_run_id, "overrides.txt", overrides_text(self.cfg), "config"
+            )
         self.client.set_tag(self.parent_run_id, TAG_CONFIG_DIGEST, self.cfg.digest)
 
     def log_cells(self, cells: Sequence[CellStatus]) -> None:
@@ -598,6 +603,20 @@ class SweepTracker:
         except Exception as exc:
             if self.active:
                 self._fail(exc)
+
+
+def overrides_text(cfg: SweepConfig) -> str:
+    """The ``--set`` overrides of a sweep, one a line, as the ``config/overrides.txt`` artifact.
+
+    Locations (``store``, ``tracking``, ``cluster``, ``store_options``) may carry
+    credentials: their values are left to ``resolved.json``.
+    """
+    lines = [f"# merged into {cfg.source_path.name if cfg.source_path else 'the sweep'}, in order"]
+    for text in cfg.sets:
+        key = text.partition("=")[0].strip()
+        hidden = key.split(".")[0] in ("store", "tracking", "cluster", "store_options")
+        lines.append(f"--set {key}=<see resolved.json>" if hidden else f"--set {text}")
+    return "\n".join(lines) + "\n"
 
 
 def _stderr(msg: str) -> None:
