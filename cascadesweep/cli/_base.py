@@ -28,7 +28,17 @@ class Group(typer.core.TyperGroup):
         super().format_help(ctx, formatter)
 
 
+#: The help's notation, said once under every command's help (typer's conventions).
+NOTATION = (
+    "Usage lines: {file} is a required argument, \\[x] an optional one; <str>, <int>, <float> the "
+    "type of an option's value, <a|b|c> its choices. Terms (cell, rule c2.5, induced, window, "
+    "scales, control 16...): docs/glossary.md."
+)
+
+
 def _untyped_flags(command: Any, ctx: Any) -> None:
+    if not command.epilog:
+        command.epilog = NOTATION
     for param in command.get_params(ctx):
         if getattr(param, "is_flag", False) and param.metavar is None:
             param.metavar = ""
@@ -58,13 +68,29 @@ def window_value(window: str | None) -> int | str | None:
 
 
 def show_usage_error(exc: typer.TyperException) -> int:
-    """Show a usage error as typer does, with the value given when its parser left it out."""
+    """Show a usage error in the project's one error style: ``error: ...`` and where to look.
+
+    The value given is named when the parser left it out, an unknown option or
+    command names the closest known one, and there is no boxed panel: a usage
+    error reads like every other error of the command line.
+    """
+    import difflib
+
     errors = getattr(exc.__cause__, "errors", None)  # typer parses options with pydantic
     first: dict[str, object] = next(iter(errors()), {}) if callable(errors) else {}
+    message = exc.format_message().replace("Value error, ", "")
     if isinstance(exc, typer.BadParameter) and "input" in first:
-        if repr(first["input"]) not in exc.message:
-            exc.message = f"{exc.message} (got {first['input']!r})"
-    from typer import rich_utils
-
-    rich_utils.rich_format_error(exc)  # type: ignore[arg-type]
+        if repr(first["input"]) not in message:
+            message = f"{message} (got {first['input']!r})"
+    option = getattr(exc, "option_name", None)  # NoSuchOption (typer vendors click)
+    if option is not None and hasattr(exc, "possibilities"):
+        close = difflib.get_close_matches(option, exc.possibilities or [], n=1)
+        message = f"no such option {option}" + (
+            f"; did you mean {close[0]}?" if close else ""
+        )
+    ctx = getattr(exc, "ctx", None)
+    typer.secho(f"error: {message}", err=True, fg=typer.colors.RED)
+    if ctx is not None:
+        typer.echo(f"usage: {ctx.get_usage().removeprefix('Usage: ')}", err=True)
+        typer.echo(f"(`{ctx.command_path} --help` lists every option)", err=True)
     return int(getattr(exc, "exit_code", 2))
