@@ -85,9 +85,7 @@ def show_usage_error(exc: typer.TyperException) -> int:
     option = getattr(exc, "option_name", None)  # NoSuchOption (typer vendors click)
     if option is not None and hasattr(exc, "possibilities"):
         close = difflib.get_close_matches(option, exc.possibilities or [], n=1)
-        message = f"no such option {option}" + (
-            f"; did you mean {close[0]}?" if close else ""
-        )
+        message = f"no such option {option}" + (f"; did you mean {close[0]}?" if close else "")
     ctx = getattr(exc, "ctx", None)
     typer.secho(f"error: {message}", err=True, fg=typer.colors.RED)
     if ctx is not None:

@@ -71,6 +71,12 @@ def sweep_submit(
         False, "--verify", help="Check stored runs' checksums; recompute corrupted ones."
     ),
     force: bool = FORCE,
+    dry_run: bool = typer.Option(
+        False,
+        "--dry-run",
+        help="List the runs a submit would compute, with their particle updates and time at "
+        "the store's last measured rate; compute and write nothing.",
+    ),
 ) -> None:
     """Run every missing run of a sweep on Dask, store it, track it in MLflow."""
     from cascadesweep.sweep import runner
@@ -81,6 +87,12 @@ def sweep_submit(
     )  # fmt: skip
     for note in cfg.warnings():
         typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
+    if dry_run:
+        from cascadesweep.sweep.dry_run import plan_dry_run
+
+        for line in plan_dry_run(cfg).lines():
+            typer.echo(line)
+        return
     hint = f"run `cascadesweep sync {file}` once MLflow is reachable"
     try:
         report = runner.submit_sweep(cfg, progress=not no_progress, verify=verify)
@@ -146,6 +158,11 @@ def sweep_status(
         typer.echo(line)
     done = sum(1 for s in specs if s.key in summaries)
     typer.echo(f"runs: {done}/{len(specs)} complete")
+    if not summaries:
+        typer.echo(
+            f"nothing stored yet: `cascadesweep submit {file}` computes the planned runs "
+            "(add --dry-run to list them and their cost first)"
+        )
     for line in foreign_runs_report(summaries, {s.key for s in specs}):
         typer.echo(line)
     torn = store.torn_keys() if store.exists() else set()
