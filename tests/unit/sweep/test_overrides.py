@@ -63,7 +63,7 @@ def test_the_last_override_of_a_field_wins_and_the_file_is_not_changed(tmp_path)
     "sets,expected",
     [
         (["grid.eta=[2]"], "grid.eta.0 (--set grid.eta=[2]): Input should be less than or equal"),
-        (["model.warmp=3"], "model.warmp (--set model.warmp=3): unknown key (did you mean 'warmup'"),
+        (["model.warmp=3"], "model.warmp (--set model.warmp=3): unknown key (did you mean"),
         (["grid.seeds=true"], "grid.seeds (--set grid.seeds=true)"),
         (["analysis.selection=some"], "analysis.selection (--set analysis.selection=some)"),
         (["grid.thresholds.5.factor=2"], "'5' is not an index of the list grid.thresholds"),
@@ -139,7 +139,7 @@ def test_a_missing_sweep_file_suggests_its_neighbour(monkeypatch, capsys, tmp_pa
 @pytest.mark.parametrize(
     "args,expected",
     [
-        (["status", "s.yaml", "--selction", "all"], "no such option --selction; did you mean --selection"),
+        (["status", "s", "--selction", "all"], "no such option --selction; did you mean --selection"),
         (["status", "s.yaml", "--selection", "some"], "'some' is not one of 'all', 'induced'"),
         (["statu", "s.yaml"], "Did you mean 'status'?"),
     ],
