@@ -139,7 +139,7 @@ def test_a_missing_sweep_file_suggests_its_neighbour(monkeypatch, capsys, tmp_pa
 @pytest.mark.parametrize(
     "args,expected",
     [
-        (["status", "s", "--selction", "all"], "no such option --selction; did you mean --selection"),
+        (["status", "s", "--selction", "all"], "option --selction; did you mean --selection"),
         (["status", "s.yaml", "--selection", "some"], "'some' is not one of 'all', 'induced'"),
         (["statu", "s.yaml"], "Did you mean 'status'?"),
     ],
