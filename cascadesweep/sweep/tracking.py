@@ -517,10 +517,8 @@ class SweepTracker:
         log_text_artifact(self.client, self.parent_run_id, name, text, "config")
         resolved = json.dumps(self.cfg.model_dump(mode="json"), indent=2)
         log_text_artifact(self.client, self.parent_run_id, "resolved.json", resolved, "config")
-        if self.cfg.sets:
-            log_text_artifact(
-                self.client, self.parent_run_id, "overrides.txt", overrides_text(self.cfg), "config"
-            )
+        overrides = overrides_text(self.cfg)  # always: a submit without --set replaces the last
+        log_text_artifact(self.client, self.parent_run_id, "overrides.txt", overrides, "config")
         self.client.set_tag(self.parent_run_id, TAG_CONFIG_DIGEST, self.cfg.digest)
 
     def log_cells(self, cells: Sequence[CellStatus]) -> None:
@@ -611,7 +609,10 @@ def overrides_text(cfg: SweepConfig) -> str:
     Locations (``store``, ``tracking``, ``cluster``, ``store_options``) may carry
     credentials: their values are left to ``resolved.json``.
     """
-    lines = [f"# merged into {cfg.source_path.name if cfg.source_path else 'the sweep'}, in order"]
+    name = cfg.source_path.name if cfg.source_path else "the sweep file"
+    if not cfg.sets:
+        return f"# no --set overrides: {name} as written\n"
+    lines = [f"# merged into {name}, in order"]
     for text in cfg.sets:
         key = text.partition("=")[0].strip()
         hidden = key.split(".")[0] in ("store", "tracking", "cluster", "store_options")
