@@ -17,12 +17,13 @@ job's (:mod:`cascadesweep.jobs.aggregate`).
 
 A fit that cannot be made becomes a :class:`~cascadesweep.analysis.problems.Problem`
 (code ``fit_failed``) of the cell, never a silent number; the cell's
-``status`` is computed from the problems' codes (:func:`cell_status`).
+``status`` is the worst of its fits' statuses, each computed from the problems'
+codes (:func:`cell_status`, :mod:`cascadesweep.analysis.verdicts`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -45,6 +46,13 @@ from cascadesweep.analysis.scaling import (
     fit_average_size,
 )
 from cascadesweep.analysis.selection import Selection, parse_selection, select, windows_from_attrs
+from cascadesweep.analysis.verdicts import (
+    COLUMNS,
+    FITS,
+    FitStatus,
+    cell_verdict,
+    fit_statuses,
+)
 from cascadesweep.errors import CascadesweepError, InputError
 
 __all__ = [
@@ -57,27 +65,24 @@ __all__ = [
     "cell_status",
 ]
 
-#: The fits whose problems decide a cell's status; the collapses are diagnostics beside them.
-STATUS_FITS = ("size", "duration", "<s>(t)")
+#: The fits whose problems decide a cell's status (see :mod:`cascadesweep.analysis.verdicts`).
+STATUS_FITS = tuple(FITS)
 
 
-def cell_status(problems: Sequence[Problem]) -> str:
-    """A cell's verdict from its problems' codes and sources.
+def cell_status(problems: Sequence[Problem], fits: Mapping[str, FitStatus] | None = None) -> str:
+    """A cell's verdict: the worst status of its fits (:mod:`cascadesweep.analysis.verdicts`).
 
     ``"failed: <problems>"`` when neither the size nor the duration moment
-    analysis could be made (code ``fit_failed`` from ``sizes`` and
-    ``durations``); ``"unreliable"`` when a fit that was made (a source in
-    :data:`STATUS_FITS`) has a problem of severity ``unreliable``; else ``"ok"``.
+    analysis could be made (no exponent at all); else the worst of ``fits``
+    (``ok < poor < unreliable < failed``), by default computed from the
+    problems' codes and sources alone, as if every fit had been made.
     """
     failed = {p.source for p in problems if p.code == ProblemCode.FIT_FAILED}
     if {"sizes", "durations"} <= failed:
         return "failed: " + join_messages(problems)[:500]
-    if any(
-        p.unreliable and p.code != ProblemCode.FIT_FAILED and p.source in STATUS_FITS
-        for p in problems
-    ):
-        return "unreliable"
-    return "ok"
+    if fits is None:
+        fits = fit_statuses(problems, dict.fromkeys(FITS, True))
+    return cell_verdict(fits)
 
 
 @dataclass
@@ -98,6 +103,8 @@ class CellAnalysis:
     collapse_duration: CollapseResult | None = None
     problems: list[Problem] = field(default_factory=list)
     status: str = "ok"
+    #: the status of each fit (moments, <s>(t), collapse_size, collapse_duration)
+    fits: dict[str, FitStatus] = field(default_factory=dict)
     #: the avalanches (``size``, ``duration``, ``L``, ``runs``), or from run statistics
     #: ``ccdf_size``/``ccdf_duration``: per L, ``(x, P_c(x))`` at the histograms' points
     data: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -128,6 +135,7 @@ class CellAnalysis:
             "n_avalanches": self.n_avalanches,
             "status": self.status,
         }
+        out |= {COLUMNS[fit]: str(status) for fit, status in self.fits.items()}
         found = [w for w in self.windows if w.get("window") is not None]
         if self.windows:
             out["windows"] = " ".join(f"{w['L']:g}:{w.get('window') or '-'}" for w in self.windows)
@@ -321,7 +329,15 @@ def analyse_cell_with(
             setattr(cell, attr, res)
             if res is not None:
                 cell.problems.extend(p.within(attr) for p in res.problems)
-    cell.status = cell_status(cell.problems)
+    two = True if Ls.size >= 2 else None
+    made = {
+        "moments": cell.sizes is not None and cell.durations is not None,
+        "<s>(t)": cell.average is not None,
+        "collapse_size": two and cell.collapse_size is not None,
+        "collapse_duration": two and cell.collapse_duration is not None,
+    }
+    cell.fits = fit_statuses(cell.problems, made)
+    cell.status = cell_status(cell.problems, cell.fits)
     return cell
 
 

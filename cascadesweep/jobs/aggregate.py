@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.finite_size import CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.locations import is_url
@@ -166,6 +167,8 @@ def cell_note(cell: CellAnalysis) -> str:
         f"**{cell.key}**: {cell.status}; L = {row['L_values'] or 'none'}, "
         f"{cell.n_runs} runs, {cell.n_avalanches} avalanches, selection `{cell.selection}`.",
         "",
+        f"Fits: {statuses_text(cell.fits) or 'none'}. {RULE_TEXT}",
+        "",
         "| exponent | value ± stat ± sys | meaning |",
         "|---|---|---|",
     ]
@@ -211,13 +214,19 @@ class AggregateReport:
     def lines(self) -> list[str]:
         """What ``cascadesweep aggregate`` prints: per cell its verdict, exponents and reasons.
 
-        An ``unreliable`` cell lists each reason (a problem of that severity) as
-        ``source:code`` and one line of its message.
+        The verdict is the worst of the four fits' statuses, each shown
+        (:mod:`cascadesweep.analysis.verdicts`); a cell that is not ``ok`` lists
+        each reason (a problem of severity ``unreliable``) as ``source:code`` and
+        one line of its message.
         """
         out = []
         for cell in self.cells:
             row = cell.row()
-            parts = [f"eta={cell.eta:g} rule={cell.rule} selection={cell.selection}: {cell.status}"]
+            verdict = cell.status.split(":", 1)[0]
+            fits = f" ({statuses_text(cell.fits)})" if cell.fits else ""
+            parts = [
+                f"eta={cell.eta:g} rule={cell.rule} selection={cell.selection}: {verdict}{fits}"
+            ]
             if cell.variant:
                 parts[0] = f"variant={cell.variant} " + parts[0]
             parts += [f"{k}={_pm(row, k).replace(' ', '')}" for k, _, _ in EXPONENTS if k in row]
@@ -228,13 +237,13 @@ class AggregateReport:
                     + " ".join(f"{w['L']:g}:{w['window']}" for w in cell.windows)
                     + f"; spontaneous left inside <= {row['spontaneous_fraction_max']:.0%}"
                 )
-            if cell.status == "unreliable":
+            if cell.status != "ok":
                 out += [f"    reason {code}: {text}" for code, text in reasons(cell)]
         return out
 
 
 def reasons(cell: CellAnalysis) -> list[tuple[str, str]]:
-    """``(source:code, one-line message)`` of each problem that makes a cell unreliable."""
+    """``(source:code, one-line message)`` of each problem that makes a fit not ``ok``."""
     return [
         (f"{p.source}:{p.code}" if p.source else str(p.code), " ".join(p.message.split())[:200])
         for p in cell.problems
@@ -263,6 +272,7 @@ def _track(
             tr.TAG_SWEEP: cfg.name,
             tr.TAG_STORE: cfg.store,
             "cascadesweep.status": cell.status,
+            "cascadesweep.fits": statuses_text(cell.fits) or "none",
             "cascadesweep.selection": cell.selection,
             "cascadesweep.problems": row["problems"][:4900] or "none",
         }

@@ -305,6 +305,7 @@ def _distributions_section(
 def _fss_section(
     by_selection: dict[str, SelectionData], out: Path, res: ReportResult, lines: list[str]
 ) -> None:
+    from cascadesweep.analysis.verdicts import FITS, RULE_TEXT
     from cascadesweep.jobs.aggregate import reasons
     from cascadesweep.plots import panel_label
     from cascadesweep.plots.scaling import plot_finite_size_scaling, plot_sigma_q
@@ -316,7 +317,8 @@ def _fss_section(
         for cell in order:
             variant, eta, lab = cell.variant, cell.eta, cell.rule
             row = {"variant": variant, **cell.row()}
-            row["reasons"] = [list(r) for r in reasons(cell)] if cell.status == "unreliable" else []
+            row["reasons"] = [list(r) for r in reasons(cell)] if cell.status != "ok" else []
+            row["fits"] = "/".join(str(cell.fits[f]) for f in FITS) if cell.fits else "-"
             # System-wide rearrangements: largest avalanches relative to N = L^2 per L.
             stats = [st for st in data.of(variant, eta, lab) if st.n > 0]
             row["s99_over_N"] = {
@@ -349,8 +351,8 @@ def _fss_section(
         "paper is ambiguous; its text studies avalanches induced by the perturbed leader.",
         "",
         "| variant | selection | η | rule | L | W (frames) | spont. | runs | avalanches "
-        "| τ_s | D | τ_t | z | m | status |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| τ_s | D | τ_t | z | m | fits | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         spont = r.get("spontaneous_fraction_max")
@@ -359,9 +361,13 @@ def _fss_section(
             f"{r['L_values']} | {r.get('windows', '-')} | "
             f"{'-' if spont is None else f'{spont:.2f}'} | {r['n_runs']} | "
             f"{r['n_avalanches']} | {_fmt2(r, 'tau_s')} | {_fmt2(r, 'D')} | "
-            f"{_fmt2(r, 'tau_t')} | {_fmt2(r, 'z')} | {_fmt2(r, 'm')} | {r['status']} |"
+            f"{_fmt2(r, 'tau_t')} | {_fmt2(r, 'z')} | {_fmt2(r, 'm')} | {r['fits']} | "
+            f"{r['status'].split(':', 1)[0]} |"
         )
     lines += [
+        "",
+        "`fits`: the status of the moments / <s>(t) / size collapse / duration collapse. "
+        + RULE_TEXT,
         "",
         "Against the paper (perturbed leader); |Δ|/σ uses the total errors (ours: statistical",
         "and systematic in quadrature; the paper's as published):",
@@ -386,7 +392,7 @@ def _fss_section(
             )
     why = [r for r in rows if r["reasons"]]
     if why:
-        lines += ["", "Why a cell is `unreliable` (problem code: what was found):", ""]
+        lines += ["", "Why a fit is not `ok` (problem code: what was found):", ""]
         for r in why:
             lines.append(f"- {r['variant']}, {r['selection']}, η={r['eta']:g}, {r['rule']}:")
             lines += [f"  - `{code}`: {text}" for code, text in r["reasons"]]
@@ -552,6 +558,7 @@ def build_report(
     """
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
     from cascadesweep.analysis.selection import parse_selection
+    from cascadesweep.analysis.verdicts import scope_note
     from cascadesweep.jobs.convergence import convergence_section
     from cascadesweep.sweep.cluster import open_client
     from cascadesweep.sweep.config import ClusterKind
@@ -608,6 +615,8 @@ def build_report(
         f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
         "",
     ]
+    scope = scope_note(float(s["L"]) for s in mine.values() if "L" in s)
+    lines += [scope, ""] if scope else []
     rule = cfg.grid.thresholds[0].label
     _turning_section(runs, out, res, lines)
     _activity_section(store, runs, out, res, lines, rule)

@@ -29,7 +29,11 @@ def test_a_good_cell_is_ok_and_its_problems_are_attributed():
     )
     cell = analyse_cell(smp.size, smp.duration, smp.L, smp.run, n_boot=20, collapse_boot=4)
     assert cell.sizes is not None and cell.sizes.reliable
-    assert cell.status == "ok"
+    # the moments, <s>(t) and the size collapse are ok; the noisy durations do not collapse
+    assert cell.fits == {"moments": "ok", "<s>(t)": "ok", "collapse_size": "ok",
+                         "collapse_duration": "poor"}  # fmt: skip
+    assert cell.status == "poor"  # the worst of the four
+    assert cell.row()["status_collapse_duration"] == "poor"
     assert all(p.source for p in cell.problems)  # every pooled problem names its fit
     row = cell.row()
     assert row["size_problem_codes"] == "; ".join(p.code for p in cell.sizes.problems)
@@ -41,15 +45,18 @@ def _p(code: ProblemCode, source: str) -> Problem:
 
 def test_status_from_codes():
     assert cell_status([]) == "ok"
-    # warnings never make a cell unreliable, nor do problems of the collapses
+    # warnings never make a fit or a cell worse than ok
     assert cell_status([_p(ProblemCode.SYSTEMATIC_EXCEEDS_STATISTICAL, "size")]) == "ok"
-    assert cell_status([_p(ProblemCode.POOR_COLLAPSE, "collapse_size")]) == "ok"
-    # an unreliable problem of a moment analysis or of <s>(t) does
-    for source in ("size", "duration", "<s>(t)"):
+    # one rule for every fit: a bad fit of the collapses counts as much as of the moments
+    assert cell_status([_p(ProblemCode.POOR_COLLAPSE, "collapse_size")]) == "poor"
+    assert cell_status([_p(ProblemCode.SIGMA_CURVED, "size")]) == "poor"
+    for source in ("size", "duration", "<s>(t)", "collapse_duration"):
         assert cell_status([_p(ProblemCode.SINGLE_RUN, source)]) == "unreliable"
-    # a fit that could not be made is not a reliability verdict on the others ...
-    assert cell_status([_p(ProblemCode.FIT_FAILED, "<s>(t)")]) == "ok"
-    # ... unless neither moment analysis was made
+    # too little data outweighs a bad fit; a fit not made outweighs both
+    mixed = [_p(ProblemCode.POOR_COLLAPSE, "collapse_size"), _p(ProblemCode.SINGLE_RUN, "size")]
+    assert cell_status(mixed) == "unreliable"
+    assert cell_status([*mixed, _p(ProblemCode.FIT_FAILED, "<s>(t)")]) == "failed"
+    # neither moment analysis made: no exponent at all, the messages say why
     both = [_p(ProblemCode.FIT_FAILED, "sizes"), _p(ProblemCode.FIT_FAILED, "durations")]
     status = cell_status(both)
     assert status.startswith("failed: sizes: message of fit_failed; durations: ")
