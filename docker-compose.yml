@@ -38,6 +38,8 @@ services:
 
   mlflow:
     <<: *project-image
+    environment:
+      MLFLOW_SERVER_ENABLE_JOB_EXECUTION: "false"   # no GenAI job consumers: the project runs none
     command:
       - mlflow
       - server

@@ -118,9 +118,12 @@ def simulate_cmd(
     )
     if out is not None:
         try:
-            ds.to_zarr(out, mode="w" if overwrite else "w-", consolidated=False)
+            ds.to_zarr(out, mode="w" if overwrite else "w-", consolidated=False, zarr_format=3)
         except (FileExistsError, ValueError) as exc:  # ValueError: zarr's "already exists"
             raise InputError(f"--out: cannot write {out!r}: {exc}") from None
+        from cascadesweep.sweep.files import consolidate_group
+
+        consolidate_group(out)  # one run, written once: xr.open_zarr(out) opens it, no warning
         typer.echo(f"catalogue written to {out}")
     if recording is not None and trajectories is not None:
         from cascadesweep.io.export import write_netcdf

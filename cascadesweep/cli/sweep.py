@@ -260,12 +260,19 @@ def sweep_ui(
     port: int = typer.Option(5000, "--port", help="Port on 127.0.0.1."),
     open_browser: bool = typer.Option(False, "--open", help="Open the runs table in a browser."),
 ) -> None:
-    """Serve the MLflow UI on 127.0.0.1 and print the address of the sweep's runs table."""
+    """Serve the MLflow UI on 127.0.0.1; print the runs table's address once it answers.
+
+    The server's access log and warnings go to mlflow-ui.log beside the tracking database.
+    """
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.ui import run_ui
 
     code = run_ui(
-        load_sweep(file, scale, sets=sets), port, open_browser=open_browser, echo=typer.echo
+        load_sweep(file, scale, sets=sets),
+        port,
+        open_browser=open_browser,
+        echo=typer.echo,
+        note=lambda m: typer.echo(m, err=True),
     )
     if code:
         raise typer.Exit(code)

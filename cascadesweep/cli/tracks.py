@@ -28,7 +28,12 @@ def tracks_analyse(
         "0.05:1.5:30", "--thresholds", help="Radians: 'start:stop:count' or 'a,b,c'."
     ),
     max_gap: int = typer.Option(3, "--max-gap", help="Interpolate gaps up to this many frames."),
-    window: int = typer.Option(7, "--window", help="Savitzky-Golay window (frames, odd)."),
+    window: int = typer.Option(
+        7, "--smooth-window", help="Savitzky-Golay smoothing window (frames, odd)."
+    ),
+    old_window: int | None = typer.Option(
+        None, "--window", hidden=True, help="Old name of --smooth-window (one more release)."
+    ),
     order: int = typer.Option(3, "--order", help="Savitzky-Golay polynomial order."),
     min_speed: float | None = typer.Option(
         None, "--min-speed", help="Count no turn below this speed (units/s; per frame if no fps)."
@@ -71,6 +76,14 @@ def tracks_analyse(
     from cascadesweep.preflight import check_output_location
 
     check_output_location(out, "--out", exists_ok=overwrite, allow_url=False)
+    if old_window is not None:  # --window means the induced window everywhere else
+        typer.secho(
+            "warning: --window is the old name of --smooth-window here (it goes in the next "
+            "release; --window is the induced-avalanche window of aggregate, report, status)",
+            err=True,
+            fg=typer.colors.YELLOW,
+        )
+        window = old_window
 
     fixed = None
     if interval is not None:

@@ -19,6 +19,7 @@ import numpy as np
 
 __all__ = [
     "VOLATILE_ATTRS",
+    "consolidate_group",
     "consolidated_group_meta",
     "content_digest",
     "fsync_dir",
@@ -85,6 +86,21 @@ def consolidated_group_meta(files: Mapping[str, bytes]) -> bytes:
         "metadata": {name: arrays[name] for name in sorted(arrays)},
     }
     return json.dumps(group, indent=2, sort_keys=True).encode()
+
+
+def consolidate_group(url: str, storage_options: Mapping[str, Any] | None = None) -> None:
+    """Rewrite a group's ``zarr.json`` with :func:`consolidated_group_meta` (any fsspec URL).
+
+    For a group nobody writes any more (``simulate --out``): ``xarray.open_zarr``
+    then opens it with its defaults and no warning.
+    """
+    import fsspec
+
+    mapper = fsspec.get_mapper(url, **dict(storage_options or {}))
+    names = [
+        k for k in mapper if k == "zarr.json" or (k.endswith("/zarr.json") and k.count("/") == 1)
+    ]
+    mapper["zarr.json"] = consolidated_group_meta({k: mapper[k] for k in names})
 
 
 def json_scalar(value: Any) -> Any:

@@ -344,6 +344,8 @@ def run_sweep(
     report.tracking_error = tracking.error
     report.planned_keys = {s.key for s in final}
     report.wall_seconds = time.perf_counter() - t0
+    if not report.failed:
+        remove_empty_work_dirs(store)
     if report.failed:
         lines = "\n  ".join(f"{k}: {v}" for k, v in sorted(report.failed.items()))
         raise SweepFailed(
@@ -352,6 +354,23 @@ def run_sweep(
             report,
         )
     return report
+
+
+def remove_empty_work_dirs(store: RunStore) -> None:
+    """Remove a local store's ``.tmp/leases``, ``.tmp/writes`` and ``.tmp`` when they are empty.
+
+    The leases go first: a lease held by another client (a run being computed
+    now) keeps them all. A later write or claim creates them again.
+    """
+    if not store.local:
+        return
+    for folder in (store.leases_dir, store.writes_dir, store.work_dir):
+        try:
+            folder.rmdir()  # only ever an empty folder
+        except FileNotFoundError:
+            continue
+        except OSError:
+            return
 
 
 def process_seconds() -> float:

@@ -15,7 +15,6 @@ import contextlib
 import signal
 import subprocess
 import sys
-import threading
 import time
 import urllib.error
 import urllib.request
@@ -27,9 +26,12 @@ from urllib.parse import urlencode
 from cascadesweep.sweep.config import SweepConfig
 
 __all__ = [
+    "SERVER_ENV",
+    "port_in_use",
     "run_ui",
     "runs_url",
     "serve_ui",
+    "server_env",
     "stop_process_tree",
     "ui_command",
     "wait_until_serving",
@@ -110,13 +112,33 @@ def stop_process_tree(proc: Any, timeout: float = 10.0) -> None:
         proc.wait(timeout=timeout)
 
 
-def serve_ui(cmd: Sequence[str], on_ready: Callable[[Any], None] | None = None) -> int:
+#: Environment of every MLflow server the project starts: no GenAI job consumers (the project
+#: runs no MLflow jobs; docker-compose.yml and the test fixtures set the same).
+SERVER_ENV = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+
+
+def server_env() -> dict[str, str]:
+    """This process's environment with :data:`SERVER_ENV` for an ``mlflow server`` child."""
+    import os
+
+    return {**os.environ, **SERVER_ENV}
+
+
+def serve_ui(
+    cmd: Sequence[str],
+    on_ready: Callable[[Any], None] | None = None,
+    *,
+    log: Path | None = None,
+) -> int:
     """Run the MLflow server ``cmd`` until it exits, Ctrl-C, SIGTERM or SIGHUP; its exit code.
 
-    ``on_ready(server)`` runs on a background thread once the server is
-    started (e.g. to wait for it and open a browser). On a signal the server
-    and every process under it are stopped before returning (130 for Ctrl-C,
-    128 + the signal number otherwise), so nothing is left holding the port.
+    The server's output (access logs, warnings) goes to ``log`` when given,
+    never to the terminal, and it runs with :data:`SERVER_ENV`.
+    ``on_ready(server)`` runs once the server is started (e.g. to wait until it
+    answers and print its address); a signal during it stops the server too.
+    On a signal the server and every process under it are stopped before
+    returning (130 for Ctrl-C, 128 + the signal number otherwise), so nothing
+    is left holding the port.
     """
     received: list[int] = []
 
@@ -125,47 +147,148 @@ def serve_ui(cmd: Sequence[str], on_ready: Callable[[Any], None] | None = None) 
         raise KeyboardInterrupt
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    server = subprocess.Popen(list(cmd))
-    if on_ready is not None:
-        threading.Thread(target=on_ready, args=(server,), daemon=True).start()
+    out = open(log, "ab") if log is not None else None
     try:
-        return server.wait()
-    except KeyboardInterrupt:
-        for sig in previous:  # stopping: further signals must not cut it short
-            signal.signal(sig, signal.SIG_IGN)
-        stop_process_tree(server, timeout=10)
-        return 128 + received[0] if received else 130
+        server = subprocess.Popen(
+            list(cmd),
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT if out is not None else None,
+            env=server_env(),
+        )
+        try:
+            if on_ready is not None:
+                on_ready(server)
+            return server.wait()
+        except KeyboardInterrupt:
+            for sig in previous:  # stopping: further signals must not cut it short
+                signal.signal(sig, signal.SIG_IGN)
+            stop_process_tree(server, timeout=10)
+            return 128 + received[0] if received else 130
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if out is not None:
+            out.close()
+
+
+def port_in_use(port: int, host: str = "127.0.0.1") -> str | None:
+    """Why ``host:port`` cannot be served (who holds it, where psutil can tell), or None."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            holder = _port_holder(port)
+            return (
+                f"{host}:{port} is already in use"
+                + (f" (by {holder})" if holder else "")
+                + ("" if exc.errno in (98, 48) else f": {exc.strerror}")
+            )
+    return None
+
+
+def _port_holder(port: int) -> str | None:
+    import psutil
+
+    with contextlib.suppress(psutil.Error, OSError):
+        for conn in psutil.net_connections("inet"):
+            if conn.laddr and conn.laddr.port == port and conn.status == psutil.CONN_LISTEN:
+                if conn.pid:
+                    with contextlib.suppress(psutil.Error):
+                        return f"{psutil.Process(conn.pid).name()}, pid {conn.pid}"
+                return None
+    return None
+
+
+def _free_port_near(port: int) -> int | None:
+    for candidate in range(port + 1, min(port + 50, 65535)):
+        if port_in_use(candidate) is None:
+            return candidate
+    return None
 
 
 def run_ui(
-    cfg: SweepConfig, port: int = 5000, *, open_browser: bool = False, echo: Callable[[str], None]
+    cfg: SweepConfig,
+    port: int = 5000,
+    *,
+    open_browser: bool = False,
+    echo: Callable[[str], None],
+    note: Callable[[str], None] | None = None,
+    timeout: float = 300.0,
 ) -> int:
     """``cascadesweep ui``: serve a sweep's local tracking store, print (and open) its runs table.
 
-    For a tracking server (``http(s)://``) nothing is started: the address on
-    that server is printed. Returns the exit code (0, or 128 + signal).
+    The port is checked before anything starts (a taken one is an
+    :class:`~cascadesweep.errors.InputError` naming it and suggesting
+    ``--port``). While the server starts, ``note`` (stderr) shows a progress
+    line; the address is printed with ``echo`` only once the server answers.
+    The server's access logs and warnings go to ``mlflow-ui.log`` beside the
+    tracking database, whose path is printed. For a tracking server
+    (``http(s)://``) nothing is started: the address on that server is printed.
+
+    Returns
+    -------
+    int
+        0, 1 when the server stopped before answering (its log's last lines
+        are shown), or 128 + signal / 130 after a stop.
     """
     import webbrowser
 
+    from cascadesweep.errors import InputError
     from cascadesweep.sweep.tracking import find_experiment
 
+    say = note or echo
     cmd = ui_command(cfg, port)
+    if cmd is not None:
+        taken = port_in_use(port)
+        if taken:
+            other = _free_port_near(port)
+            hint = f"--port {other}" if other else "--port PORT"
+            raise InputError(
+                f"--port {port}: {taken}; the MLflow UI needs a free port: choose another "
+                f"with {hint}"
+            )
     base = cfg.tracking_uri if cmd is None else f"http://127.0.0.1:{port}"
     exp_id, view = find_experiment(cfg)
     url = runs_url(base, exp_id, view)
-    note = "" if exp_id is not None else " (nothing tracked yet: submit first)"
+    tracked = "" if exp_id is not None else " (nothing tracked yet: submit first)"
     if cmd is None:
-        echo(f"runs of {cfg.name} on {cfg.tracking_uri}: {url}{note}")
+        echo(f"runs of {cfg.name} on {cfg.tracking_uri}: {url}{tracked}")
         if open_browser:
             webbrowser.open(url)
         return 0
-    echo(f"MLflow UI, runs of {cfg.name}: {url}{note}  (Ctrl-C stops it)")
+    log = cfg.tracking_dir / "mlflow-ui.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    failed: list[str] = []
 
     def ready(server: Any) -> None:
-        if wait_until_serving(url, server) and open_browser:
+        t0 = time.monotonic()
+        say(f"starting the MLflow UI on 127.0.0.1:{port} (server log: {log}) ...")
+        last = t0
+        while not wait_until_serving(base, server, timeout=5.0):
+            if server.poll() is not None or time.monotonic() - t0 > timeout:
+                failed.append(_tail(log))
+                stop_process_tree(server, timeout=10)
+                return
+            if time.monotonic() - last >= 15:
+                say(f"  still starting ({time.monotonic() - t0:.0f} s)")
+                last = time.monotonic()
+        say(f"MLflow UI ready after {time.monotonic() - t0:.0f} s (Ctrl-C stops it)")
+        echo(f"runs of {cfg.name}: {url}{tracked}")
+        if open_browser:
             webbrowser.open(url)
 
-    return serve_ui(cmd, on_ready=ready)
+    code = serve_ui(cmd, on_ready=ready, log=log)
+    if failed:
+        say(f"error: the MLflow server stopped before answering; its log {log} ends:\n{failed[0]}")
+        return 1
+    return code
+
+
+def _tail(path: Path, lines: int = 12) -> str:
+    with contextlib.suppress(OSError):
+        text = path.read_text(errors="replace").splitlines()
+        return "\n".join("  " + line for line in text[-lines:])
+    return "  (no log)"
