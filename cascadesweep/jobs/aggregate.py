@@ -297,7 +297,9 @@ def _track(
             params=params,
             metrics=_metrics(row),
             tags=tags,
-            run_name=f"aggregate {cell.key}",
+            run_name=tr.short_run_name(
+                eta=cell.eta, rule=cell.rule, selection=cell.selection, variant=cell.variant or None
+            ),
             existing=existing.get(cell.key),
             pending=pending,
         )

@@ -93,10 +93,43 @@ PARENT_TAG = "mlflow.parentRunId"
 #: the experiment's saved runs-table view (``mlflow.sharedViewState.<VIEW_KEY>``), see
 #: :func:`cascadesweep.sweep.ui.runs_url`
 VIEW_KEY = "cascadesweep-runs"
+RUN_NAME_TAG = "mlflow.runName"
 VIEW_COLUMNS = (
     ("params", ("variant", "L_values", "selection", "size_q_range")),
-    ("metrics", ("D", "tau_s", "z", "tau_t", "m", "runs_done", "avalanches")),
+    (
+        "metrics",
+        (
+            *(
+                f"{x}{part}"
+                for x in ("D", "tau_s", "z", "tau_t", "m")
+                for part in ("", "_err", "_sys")
+            ),
+            "runs_done",
+            "avalanches",
+        ),
+    ),
 )
+
+
+def short_run_name(
+    *,
+    eta: float,
+    rule: str,
+    L: int | None = None,
+    selection: str | None = None,
+    variant: str | None = None,
+) -> str:
+    """A run name short enough to read in the runs table: ``η0.2 c2.5 induced``, ``L16 η0.2 c2.5``.
+
+    The variant leads only in sweeps over several variants; the run's tags and
+    params keep the full identity (``cascadesweep.key``).
+    """
+    parts = [variant] if variant else []
+    parts += [f"L{L}"] if L is not None else []
+    parts += [f"η{eta:g}", rule]
+    parts += [selection] if selection else []
+    return " ".join(parts)
+
 
 Echo = Callable[[str], None]
 
@@ -355,6 +388,8 @@ def upsert_child_run(
     """
     ident = {PARENT_TAG: parent_run_id, TAG_ROLE: role, TAG_KEY: key}
     found = _find_run(client, experiment_id, ident) if existing is _SEARCH else existing
+    if run_name and found is not None and found.info.run_name != run_name:
+        tags = {**(tags or {}), RUN_NAME_TAG: run_name}  # a run named by an older version
     if found is None:
         # every tag at creation: a run cut off by an outage right after it was created
         # still says which cell it is (and `sync` finds and completes it)
@@ -535,7 +570,7 @@ class SweepTracker:
                     self.parent_run_id,
                     role=ROLE_CELL,
                     key=c.cell_id,
-                    run_name=c.cell_id,
+                    run_name=short_run_name(L=c.L, eta=c.eta, rule=c.rule, variant=c.variant),
                     params={
                         "L": c.L,
                         "eta": c.eta,

@@ -3,8 +3,10 @@
 A store of synthetic catalogues is aggregated and synced into MLflow (SQLite),
 `cascadesweep ui` serves it on 127.0.0.1, and headless Chromium (Debian's
 ``chromium``, installed by ``.ci/run``) renders the printed URL. The rendered page
-must show a cell run's name and an exponent from the exponents table, not the
-GenAI onboarding page. Every process started here is stopped by its PID.
+must show a cell run's name and an exponent from the exponents table, with the
+columns of its statistical (``_err``) and systematic (``_sys``) errors, not the
+GenAI onboarding page. The address is printed only once the server answers.
+Every process started here is stopped by its PID.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from synthetic_sweep import write_synthetic_sweep
 
 pytestmark = [pytest.mark.integration, pytest.mark.browser]
 
-CELL_RUN = "L=8,eta=0.2,rule=c2.5"
+CELL_RUN = "L8 η0.2 c2.5"  # short run names (cascadesweep.sweep.tracking.short_run_name)
 AGGREGATE_KEY = ("eta=0.2", "c2.5")
 
 
@@ -102,7 +104,8 @@ def test_printed_url_shows_the_runs_table_in_chromium(tmp_path: Path) -> None:
         assert "Send your first trace" not in text
         assert CELL_RUN in text, text[-3000:]
         assert tau_s in text, (tau_s, text[-3000:])
-        assert "aggregate eta=0.2,rule=c2.5,selection=all" in text
+        assert "η0.2 c2.5 all" in text  # the aggregate run, its rule and selection readable
+        assert "tau_s_err" in text and "D_sys" in text  # the errors' columns of the saved view
     finally:
         if ui.poll() is None:
             ui.send_signal(signal.SIGTERM)  # `ui` stops its MLflow server and workers
