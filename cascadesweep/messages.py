@@ -1,12 +1,22 @@
-"""How messages name many things: the first few, then "and N more"; warnings as one line."""
+"""How messages name many things: the first few, then "and N more"; warnings as one line;
+progress bars (with an ETA, on stderr, only when stderr is a terminal)."""
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Iterable, Iterator
+from typing import Any, TypeVar
 
-__all__ = ["format_warning_line", "name_some", "one_line_warnings"]
+__all__ = [
+    "format_warning_line",
+    "name_some",
+    "note",
+    "one_line_warnings",
+    "progress_bar",
+    "with_progress",
+]
+
+T = TypeVar("T")
 
 
 def name_some(items: Iterable[Any], limit: int = 5, sep: str = ", ") -> str:
@@ -39,3 +49,40 @@ def format_warning_line(
 def one_line_warnings() -> None:
     """Show every warning of this process as one line (the CLI's entry point calls it)."""
     warnings.formatwarning = format_warning_line
+
+
+def progress_bar(total: int | None, desc: str, unit: str = "run", **kw: Any) -> Any:
+    """A tqdm bar with an ETA on stderr, shown only when stderr is a terminal.
+
+    The bar goes when done (``leave=False``), so that the command's own lines
+    are what stays on the screen; :func:`note` prints a line above it.
+    """
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, desc=desc, unit=unit, file=sys.stderr, disable=None, leave=False,
+        dynamic_ncols=True, smoothing=0.1, **kw,
+    )  # fmt: skip
+
+
+def with_progress(
+    items: Iterable[T], desc: str, unit: str = "run", total: int | None = None
+) -> Iterator[T]:
+    """``items``, one by one, behind a :func:`progress_bar` (its length, when it has one)."""
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
+    with progress_bar(total, desc, unit) as bar:
+        for item in items:
+            yield item
+            bar.update(1)
+
+
+def note(message: str) -> None:
+    """A line on stderr that leaves a progress bar in place (tqdm's ``write``)."""
+    import sys
+
+    from tqdm import tqdm
+
+    tqdm.write(message, file=sys.stderr)

@@ -14,6 +14,7 @@ from cascadesweep.cli._options import (
     WINDOW,
     WORKERS,
 )
+from cascadesweep.messages import note
 from cascadesweep.params import Selection
 
 
@@ -63,7 +64,7 @@ def scaling_aggregate(
         n_boot=n_boot,
         collapse_boot=collapse_boot,
         seed=seed,
-        echo=lambda m: typer.echo(m, err=True),
+        echo=note,  # lines above the progress bars
         method="catalogue" if catalogue else "stats",
         cluster=True if scheduler is not None or workers is not None else None,
     )

@@ -20,6 +20,7 @@ from cascadesweep.analysis.finite_size import CellAnalysis
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
+from cascadesweep.messages import with_progress
 
 __all__ = ["aggregate_store"]
 
@@ -77,7 +78,7 @@ def aggregate_store(
             store.url, store.storage_options, keys_rules, sel.value, windows, client
         )
         cells = []
-        for rule in rules:
+        for rule in with_progress(rules, f"cells {variant or sel.value}", unit="rule"):
             cells.extend(
                 aggregate_stats(
                     [st for st in collection.compact if st.rule == rule],

@@ -15,6 +15,7 @@ from typing import Any
 
 from cascadesweep.analysis.convergence import convergence_rows, exponent_convergence_stats
 from cascadesweep.jobs.report_stats import SelectionData
+from cascadesweep.messages import with_progress
 
 __all__ = ["MIN_SIZES_FOR_CONVERGENCE", "convergence_section"]
 
@@ -52,7 +53,7 @@ def convergence_section(
     body: list[str] = []
     for selection, data in by_selection.items():
         cells = sorted(data.cells, key=lambda c: (variants.index(c.variant), c.rule, c.eta))
-        for cell in cells:
+        for cell in with_progress(cells, f"convergence {selection}", unit="cell"):
             variant, lab, eta = cell.variant, cell.rule, cell.eta
             if cell.L.size < MIN_SIZES_FOR_CONVERGENCE:
                 continue

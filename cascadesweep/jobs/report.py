@@ -53,6 +53,7 @@ from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
+from cascadesweep.messages import with_progress
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
 
@@ -314,7 +315,7 @@ def _fss_section(
     figs = []
     for selection, data in by_selection.items():
         order = sorted(data.cells, key=lambda c: (LEADER_VARIANTS.index(c.variant), c.rule, c.eta))
-        for cell in order:
+        for cell in with_progress(order, f"figures {selection}", unit="cell"):
             variant, eta, lab = cell.variant, cell.eta, cell.rule
             row = {"variant": variant, **cell.row()}
             row["reasons"] = [list(r) for r in reasons(cell)] if cell.status != "ok" else []

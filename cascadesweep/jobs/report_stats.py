@@ -25,6 +25,7 @@ from cascadesweep.analysis.run_stats import RunStats
 from cascadesweep.analysis.selection import parse_selection
 from cascadesweep.catalogue import stack_runs
 from cascadesweep.jobs.run_stats import collect_run_stats
+from cascadesweep.messages import with_progress
 
 __all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
 
@@ -129,7 +130,7 @@ def gather(
             )
             data.stats.extend(collection.compact)
             if variant in fss_variants:
-                for rule in rules:
+                for rule in with_progress(rules, f"cells {variant} {sel.value}", unit="rule"):
                     of_rule = [st for st in collection.compact if st.rule == rule and st.n > 0]
                     for eta in sorted({st.eta for st in of_rule}):
                         sizes = {st.L for st in of_rule if st.eta == eta}

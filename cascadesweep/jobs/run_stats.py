@@ -26,6 +26,7 @@ from cascadesweep.analysis.run_stats import (
     answer_query,
     compute_run_stats,
 )
+from cascadesweep.messages import progress_bar, with_progress
 
 __all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
 
@@ -142,7 +143,7 @@ def collect_run_stats(
     if client is None:
         held: dict[str, Any] = {}
         compact: list[RunStats] = []
-        for k in keys:
+        for k in with_progress(keys, "run statistics"):
             held[k] = (url, storage_options, k, args[k][0], selection, args[k][1])
             compact.extend(_compact(run_stats_task(*held[k])).values())
         return StatsCollection(compact, held)
@@ -154,6 +155,13 @@ def collect_run_stats(
             run_stats_task, url, dict(storage_options), k, rules, selection, wins,
             key=f"cascadesweep-stats-{k}-{token}", pure=False,
         )  # fmt: skip
-    small = client.gather([client.submit(_compact, futures[k]) for k in keys])
-    compact = [st for part in small for st in part.values()]
+    from distributed import as_completed
+
+    pending = {client.submit(_compact, futures[k]): k for k in keys}
+    done: dict[str, dict[str, RunStats]] = {}
+    with progress_bar(len(keys), "run statistics") as bar:
+        for fut in as_completed(pending):
+            done[pending[fut]] = fut.result()
+            bar.update(1)
+    compact = [st for k in keys for st in done[k].values()]
     return StatsCollection(compact, futures, client)

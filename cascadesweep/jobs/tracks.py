@@ -30,6 +30,7 @@ from cascadesweep.analysis.tracks import (
 )
 from cascadesweep.errors import InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable
+from cascadesweep.messages import progress_bar
 
 __all__ = [
     "TrackingWarning",
@@ -291,30 +292,42 @@ def run_tracks_analyse(
         raise StoreError(f"output folder {out} already exists; pass --overwrite to replace it")
     if n_boot < 0:
         raise InputError(f"n_boot must be >= 0, got {n_boot}")
-    ds = load_trajectories(list(paths), format=format, fps=fps, allow_pickle=allow_pickle)
-    result = analyse_tracks(ds, settings)
-    t0 = time.perf_counter()
-    if result.interval is not None:
-        result.exponents = fit_track_exponents(
-            result.catalogue, result.interval, n_boot=n_boot, seed=settings.seed
-        )
-    else:
-        result.exponents = {
-            "interval_problem": (
-                f"no threshold gives >= {settings.min_avalanches} avalanches with sigma/mu of "
-                f"s and t > {settings.min_fluctuation}; pass --interval or lower --min-avalanches"
+    with progress_bar(4 + bool(track), "tracks", unit="step") as bar:  # ETA over the stages
+        bar.set_postfix_str("read")
+        ds = load_trajectories(list(paths), format=format, fps=fps, allow_pickle=allow_pickle)
+        bar.update(1)
+        bar.set_postfix_str("avalanches, null models, leadership")
+        result = analyse_tracks(ds, settings)
+        bar.update(1)
+        bar.set_postfix_str("exponents")
+        t0 = time.perf_counter()
+        if result.interval is not None:
+            result.exponents = fit_track_exponents(
+                result.catalogue, result.interval, n_boot=n_boot, seed=settings.seed
             )
-        }
-    result.timings["exponents_s"] = time.perf_counter() - t0
-    write_track_analysis(result, out, figures=figures, overwrite=overwrite)
-    run_id = None
-    if track:
-        try:
-            run_id = log_track_analysis(result, out, tracking_uri, experiment)
-        except Exception as exc:  # tracking must never lose results
-            warnings.warn(
-                f"MLflow tracking failed ({exc}); the results in {out} are complete",
-                TrackingWarning,
-                stacklevel=2,
-            )
+        else:
+            result.exponents = {
+                "interval_problem": (
+                    f"no threshold gives >= {settings.min_avalanches} avalanches with sigma/mu "
+                    f"of s and t > {settings.min_fluctuation}; pass --interval or lower "
+                    "--min-avalanches"
+                )
+            }
+        result.timings["exponents_s"] = time.perf_counter() - t0
+        bar.update(1)
+        bar.set_postfix_str("write")
+        write_track_analysis(result, out, figures=figures, overwrite=overwrite)
+        bar.update(1)
+        run_id = None
+        if track:
+            bar.set_postfix_str("track")
+            try:
+                run_id = log_track_analysis(result, out, tracking_uri, experiment)
+            except Exception as exc:  # tracking must never lose results
+                warnings.warn(
+                    f"MLflow tracking failed ({exc}); the results in {out} are complete",
+                    TrackingWarning,
+                    stacklevel=2,
+                )
+            bar.update(1)
     return result, run_id

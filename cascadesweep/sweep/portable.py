@@ -40,6 +40,7 @@ from typing import Any
 from cascadesweep import __version__
 from cascadesweep.errors import InputError, StoreError
 from cascadesweep.kernels import RESULTS_VERSION
+from cascadesweep.messages import with_progress
 from cascadesweep.params import SCHEMA_VERSION
 from cascadesweep.sweep.store import COMPLETE, MARKER_ATTR, RUNS, RunStore
 
@@ -134,7 +135,7 @@ def export_runs(
         f"{RUNS}/zarr.json": _json(_GROUP),
         f"{COMPLETE}/zarr.json": _json(_GROUP),
     }
-    for key in keys:
+    for key in with_progress(keys, "export"):
         files = store.group_files(key)
         marker = dict(store.read_marker(key) or {})
         if not traces:
@@ -247,7 +248,7 @@ def import_runs(path: str | Path, store: RunStore) -> ImportReport:
         runs[key] = (files, marker)
     report = ImportReport(sweep=str(manifest.get("sweep", "")))
     present = store.complete_keys() if store.exists() else set()
-    for key, (files, marker) in sorted(runs.items()):
+    for key, (files, marker) in with_progress(sorted(runs.items()), "import"):
         if key in present:
             report.kept.append(key)
             continue

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import contextlib
 import re
+import subprocess
 import time
 import urllib.error
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pty_helpers import start_in_pty, stray_lines
 from sweep_helpers import BIN, free_port, write_sweep
@@ -94,3 +96,45 @@ def test_submit_and_report_show_no_stray_log_lines_or_warnings(tmp_path: Path):
     assert not stray_lines(lines), lines
     summary = (out / "summary.md").read_text()
     assert "What these sizes can show" in summary and "docs/results.md" in summary
+    assert _bar("run statistics", report.text), report.text  # a bar with an ETA, then gone
+
+    # export, import, aggregate: a bar each on a terminal, none when stderr is not one
+    zip_path = tmp_path / "console.zip"
+    export = start_in_pty([CLI, "export", str(path), "--out", str(zip_path)])
+    assert export.finish(timeout=300) == 0, export.text
+    assert _bar("export", export.text) and not stray_lines(export.lines()), export.text
+    other = tmp_path / "other" / "console.zarr"
+    imp = start_in_pty([CLI, "import", str(zip_path), str(path), "--set", f"store={other}"])
+    assert imp.finish(timeout=300) == 0, imp.text
+    assert _bar("import", imp.text) and not stray_lines(imp.lines()), imp.text
+    assert "imported 6 runs into" in imp.text
+    agg = start_in_pty([CLI, "aggregate", str(path), "--n-boot", "4", "--collapse-boot", "0"])
+    assert agg.finish(timeout=600) == 0, agg.text
+    assert _bar("run statistics", agg.text) and _bar("cells", agg.text), agg.text
+    assert not stray_lines(agg.lines()), agg.lines()
+    piped = subprocess.run(
+        [CLI, "export", str(path), "--out", str(tmp_path / "piped.zip")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert piped.returncode == 0 and piped.stderr == "", piped.stderr  # no bar into a file
+
+
+def _bar(desc: str, text: str) -> bool:
+    """A tqdm bar named ``desc`` with its rate and remaining time (``[00:01<00:02, ...]``)."""
+    return (
+        re.search(rf"{re.escape(desc)}: +\d+%\|.*\| *\d+/\d+ \[\d+:\d+<\d+:\d+", text) is not None
+    )
+
+
+def test_tracks_analyse_shows_its_stages_with_an_eta(tmp_path: Path):
+    rng = np.random.default_rng(20240517)
+    steps = rng.normal(0, 0.3, (3000, 8, 2)).cumsum(axis=0)  # 8 random walkers
+    np.save(tmp_path / "walk.npy", steps)
+    args = [CLI, "tracks", "analyse", str(tmp_path / "walk.npy"), "--out", str(tmp_path / "o")]
+    args += ["--no-track", "--no-figures", "--thresholds", "0.5:1.5:4", "--min-avalanches", "10"]
+    run = start_in_pty([*args, "--n-boot", "2"])
+    code = run.finish(timeout=600)
+    assert code == 0, run.text
+    assert _bar("tracks", run.text), run.text
+    assert re.search(r"tracks: +\d+%.*\d/4 \[", run.text), run.text
+    assert not any("Traceback" in ln for ln in run.lines())
