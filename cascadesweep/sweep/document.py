@@ -148,6 +148,7 @@ def apply_scale(data: Any, scale: str | None, source: Path | None = None) -> Any
     if scale not in scales:
         raise SweepConfigError(
             f"--scale: unknown scale {scale!r} in sweep file{where}; defined: {sorted(scales)}"
+            + did_you_mean(scale, scales)
         )
     return _merge(data, scales[scale])
 

@@ -162,3 +162,10 @@ def test_status_of_a_sweep_never_run_says_to_submit(tmp_path):
     assert "runs: 0/6 complete" in res.output
     assert f"nothing stored yet: `cascadesweep submit {path}`" in res.output
     assert not (tmp_path / "data").exists()
+
+
+def test_an_unknown_scale_suggests_the_closest(tmp_path):
+    path = write_sweep(tmp_path, scales={"paper": {"grid": {"L": [16]}}})
+    with pytest.raises(InputError) as exc:
+        load_sweep(path, "papr")
+    assert "unknown scale 'papr'" in str(exc.value) and "(did you mean 'paper'?)" in str(exc.value)
