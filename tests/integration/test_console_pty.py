@@ -120,10 +120,10 @@ def test_submit_and_report_show_no_stray_log_lines_or_warnings(tmp_path: Path):
 
 
 def _bar(desc: str, text: str) -> bool:
-    """A tqdm bar named ``desc`` with its rate and remaining time (``[00:01<00:02, ...]``)."""
-    return (
-        re.search(rf"{re.escape(desc)}: +\d+%\|.*\| *\d+/\d+ \[\d+:\d+<\d+:\d+", text) is not None
-    )
+    """A tqdm bar named ``desc`` with its elapsed and remaining time (``[00:01<00:02, ...]``;
+    ``<?`` before the first step, all that a fast command may show)."""
+    pattern = rf"{re.escape(desc)}[^:\r\n]*: +\d+%\|.*?\| *\d+/\d+ \[\d+:\d+<(\d+:\d+|\?)"
+    return re.search(pattern, text) is not None
 
 
 def test_tracks_analyse_shows_its_stages_with_an_eta(tmp_path: Path):
