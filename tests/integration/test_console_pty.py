@@ -48,6 +48,17 @@ def test_ui_prints_the_url_once_the_server_answers_and_refuses_a_taken_port(tmp_
         assert lines[-1].startswith(f"runs of ui: http://127.0.0.1:{port}/#/experiments"), lines
         assert all(ln.startswith("  still starting (") for ln in lines[1:-2]), lines
 
+        # the server runs without MLflow's job execution (no job runner under it)
+        import psutil
+
+        tree = psutil.Process(ui.proc.pid).children(recursive=True)
+        assert tree and all(
+            p.environ().get("MLFLOW_SERVER_ENABLE_JOB_EXECUTION") == "false" for p in tree
+        )
+        assert not any("job" in " ".join(p.cmdline()).lower() for p in tree), [
+            p.cmdline() for p in tree
+        ]
+
         # a second `ui` on the same port: named, --port suggested, exit 2, before any start
         t0 = time.monotonic()
         again = start_in_pty([CLI, "ui", str(path), "--port", str(port)])

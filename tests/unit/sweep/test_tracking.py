@@ -70,7 +70,9 @@ def test_tracker_logs_parent_and_cells_idempotently(tracked):
     )
     assert all(r.data.metrics["avalanches"] == 5 for r in cells)
     artifacts = {a.path for a in client.list_artifacts(parents[0].info.run_id, "config")}
-    assert artifacts == {f"config/{cfg.source_path.name}", "config/resolved.json"}
+    assert artifacts == {
+        f"config/{cfg.source_path.name}", "config/resolved.json", "config/overrides.txt"
+    }  # fmt: skip
 
     # a second session finds the same parent and children and completes them
     full = _fake_summaries(specs, 5)
