@@ -75,7 +75,8 @@ class DryRun:
             out.append(
                 f"estimated {_duration(total / self.rate)} of kernel time, about "
                 f"{_duration(wall)} on {self.workers} worker{'s' * (self.workers > 1)}, at "
-                f"{self.rate:.3g} particle updates/s (the last {self.rate_runs} runs stored)"
+                f"{self.rate:.3g} particle updates/s (the last {self.rate_runs} runs stored), "
+                "plus the cluster's start and Numba's compilation (tens of seconds)"
             )
         else:
             out.append(
