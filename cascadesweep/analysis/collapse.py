@@ -281,12 +281,12 @@ def _prepare(
         raise InputError("; ".join(problems))
     data = []
     for i, smp in enumerate(curves):
-        s_all = as_samples(smp, f"curve {i} (control {lam[i]:g})")
+        s_all = as_samples(smp, f"curve {i} (L or φ_th = {lam[i]:g})")
         keep = np.ones(s_all.size, bool) if x_min is None else s_all >= x_min
         s = s_all[keep]
         if s.size < 2 * min_tail:
             raise AnalysisError(
-                f"curve {i} (control {lam[i]:g}) has {s.size} samples"
+                f"curve {i} (L or φ_th = {lam[i]:g}) has {s.size} samples"
                 f"{'' if x_min is None else f' >= x_min={x_min:g}'}; need at least {2 * min_tail}"
             )
         if runs is None:  # independent samples: each its own unit, distinct across curves
@@ -307,7 +307,7 @@ def _prepare(
 def _check_points(x: np.ndarray, i: int, lam: float) -> None:
     if x.size < 4:
         raise AnalysisError(
-            f"curve {i} (control {lam:g}) spans too narrow a range ({x.tolist()}) "
+            f"curve {i} (L or φ_th = {lam:g}) spans too narrow a range ({x.tolist()}) "
             "for a collapse: a degenerate distribution"
         )
 
@@ -322,7 +322,7 @@ def collapse_points(
     """
     if n < 2 * min_tail:
         raise AnalysisError(
-            f"curve {i} (control {lam:g}) has {n} samples; need at least {2 * min_tail}"
+            f"curve {i} (L or φ_th = {lam:g}) has {n} samples; need at least {2 * min_tail}"
         )
     x = log_spaced_points_between(lo, hi, n_points)
     _check_points(x, i, lam)

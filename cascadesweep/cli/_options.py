@@ -27,7 +27,10 @@ WINDOW = typer.Option(
 
 
 SCALE = typer.Option(
-    None, "--scale", help="Merge this entry of the file's `scales` section (e.g. paper)."
+    None,
+    "--scale",
+    help="Merge a named overlay of the sweep file's `scales:` section into it, e.g. --scale "
+    "paper for the cluster-sized version of the sweep.",
 )
 
 

@@ -38,7 +38,10 @@ def scaling_aggregate(
         False, "--catalogue", help="Load every avalanche here (not per-run statistics)."
     ),
 ) -> None:
-    """Exponents per (eta, threshold rule) from a sweep's complete runs: table + MLflow.
+    """Exponents per (eta, threshold rule) across L from a sweep's complete runs: table + MLflow.
+
+    Each cell's line gives the status of its four fits (ok, poor, unreliable, failed) and its
+    verdict, the worst of them (docs/verdicts.md).
 
     Per-run statistics are computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.

@@ -121,7 +121,7 @@ def sweep_status(
     window: str | None = WINDOW,
     force: bool = FORCE,
 ) -> None:
-    """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
+    """Per cell (L, eta, threshold rule such as c2.5 = 2.5 pi eta): runs and avalanches so far."""
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
