@@ -18,7 +18,8 @@ dimension ``turning_bin`` (index coordinate):
     [0, pi] into ``turning_hist.shape[0]`` equal parts.
 dimension ``sample`` (index coordinate):
     ``polarization`` sampled every ``attrs['sample_every']`` recorded frames,
-    coordinate ``sample_frame``.
+    coordinate ``sample_frame``; simulations since the stationarity probe also
+    ``neighbours`` (mean neighbours within R per particle) on the same frames.
 dimensions (``threshold_index``, ``trace_frame``) (index coordinate: the frame):
     ``activity``: active counts of the first recorded frames.
 scalar ``polarization_mean``.
@@ -60,6 +61,7 @@ __all__ = [
     "turning_bin_edges",
     "upgrade_catalogue",
     "validate_catalogue",
+    "without_implicit_indexes",
 ]
 
 N_TURNING_BINS = 2000  # bin width pi/2000 = 0.0005 pi: places phi_c to 0.01 pi
@@ -90,6 +92,7 @@ VARIABLE_ATTRS: dict[str, tuple[str, str]] = {
     "sample_frame": ("frames", "recorded frame of the polarization sample"),
     "polarization": ("1", "polarization |mean heading vector| of the followers"),
     "polarization_mean": ("1", "polarization averaged over the recorded frames"),
+    "neighbours": ("particles", "mean neighbours within R per particle (self excluded)"),
     "trace_frame": ("frames", "recorded frame of the activity trace"),
     "activity": ("particles", "active followers per frame, first recorded frames"),
     "initiator_offset": ("1", "start of the avalanche's slice of initiators"),
@@ -99,6 +102,23 @@ VARIABLE_ATTRS: dict[str, tuple[str, str]] = {
     "participant_count": ("individuals", "participants of the avalanche"),
     "participants": ("1", "individual index of each participant"),
 }
+
+
+#: Index coordinates that are ``0, 1, ..., n - 1`` by definition: a store leaves them out
+#: of a run's group (a 250 000-frame ``trace_frame`` is ~280 kB of Zarr, its ``activity``
+#: ~25-200 kB) and :func:`upgrade_catalogue` puts them back on reading.
+IMPLICIT_INDEXES = ("trace_frame",)
+
+
+def without_implicit_indexes(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` without the :data:`IMPLICIT_INDEXES` that are exactly ``arange`` (for storing)."""
+    drop = [
+        name
+        for name in IMPLICIT_INDEXES
+        if name in ds.coords
+        and np.array_equal(ds[name].values, np.arange(ds.sizes[name], dtype=np.int64))
+    ]
+    return ds.drop_vars(drop)
 
 
 class CatalogueError(InputError):
@@ -143,6 +163,7 @@ def build_catalogue(
     sample_every: int = 1,
     polarization_mean: float = float("nan"),
     activity: np.ndarray | None = None,
+    neighbours: np.ndarray | None = None,
     attrs: Mapping[str, Any] | None = None,
     initiators: Sequence[Sequence[np.ndarray]] | None = None,
     participants: Sequence[Sequence[np.ndarray]] | None = None,
@@ -168,6 +189,10 @@ def build_catalogue(
         Sampled polarization series and its time average.
     activity
         Active counts of the first frames, shape ``(K, n_trace)``.
+    neighbours
+        Mean neighbours within R per particle on the polarization samples'
+        frames (simulations; the stationarity probe). Tracked data and runs
+        stored before the probe have none (the variable is left out).
     attrs
         Run parameters and provenance.
     initiators, participants
@@ -200,6 +225,11 @@ def build_catalogue(
     pol = np.zeros(0) if polarization is None else np.asarray(polarization, np.float64)
     data_vars["polarization"] = ("sample", pol)
     data_vars["polarization_mean"] = ((), float(polarization_mean))
+    if neighbours is not None:
+        nbr = np.asarray(neighbours, np.float64)
+        if nbr.shape != pol.shape:
+            raise CatalogueError(f"{nbr.shape[0]} neighbour samples for {pol.shape[0]} samples")
+        data_vars["neighbours"] = ("sample", nbr)
     act = np.zeros((n_thr, 0), np.int64) if activity is None else np.asarray(activity, np.int64)
     data_vars["activity"] = (("threshold_index", "trace_frame"), act)
     coords: dict[str, Any] = {
@@ -286,6 +316,10 @@ def upgrade_catalogue(ds: xr.Dataset) -> xr.Dataset:
         ds.attrs["schema_version"] = SCHEMA_VERSION
         ds.attrs["upgraded_from_schema"] = 1
         ds = _describe(ds)
+    if "trace_frame" in ds.dims and "trace_frame" not in ds.coords:
+        # stored without its index (see IMPLICIT_INDEXES): the frame numbers 0, 1, ...
+        n = ds.sizes["trace_frame"]
+        ds = _describe(ds.assign_coords(trace_frame=np.arange(n, dtype=np.int64)))
     for name in ("rule", "threshold_rule"):
         if name in ds.coords and ds[name].dtype.kind != "U":
             ds = ds.assign_coords(

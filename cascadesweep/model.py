@@ -35,6 +35,7 @@ from cascadesweep.kernels.vicsek import (
 from cascadesweep.params import (
     NoiseFloorWarning,
     ParameterError,
+    PositionUpdate,
     SimulationParams,
     Variant,
     make_params,
@@ -59,6 +60,10 @@ _VARIANT_CODES = {
     Variant.PERTURBED_LEADER: 2,
     Variant.SHORT_RANGE_LEADER: 3,
     Variant.SWITCHING_LEADER: 4,
+}
+_POSITION_CODES = {
+    PositionUpdate.CURRENT: vicsek.CURRENT_HEADING,
+    PositionUpdate.NEW: vicsek.NEW_HEADING,
 }
 _SKIN_FRACTION = 0.4  # Verlet skin ~ 0.4 R: rebuild every 7 steps at v0 = 0.03, R = 1
 _RECORD_BLOCK = 4096  # avalanches per threshold buffered in the kernel before a drain
@@ -137,6 +142,7 @@ class Simulation:
             n=int(n),
             nc=int(self._nc),
             variant=_VARIANT_CODES[params.variant],
+            position_update=_POSITION_CODES[params.position_update],
             perturb_every=int(params.perturb_every),
             warmup=int(params.warmup),
             total=int(params.warmup + params.steps),
@@ -182,6 +188,7 @@ class Simulation:
             prev_counts=np.zeros(k, np.int64),
             trace=np.zeros((k, min(params.trace_frames, params.steps)), np.int64),
             samples=np.zeros(_SAMPLE_BLOCK, np.float64),
+            neighbours=np.zeros(_SAMPLE_BLOCK, np.float64),
         )
         self.detector = Detector(
             state=np.zeros((k, STATE_COLUMNS), np.int64),
@@ -200,6 +207,7 @@ class Simulation:
         )
         self._records: list[list[np.ndarray]] = [[] for _ in range(k)]
         self._samples: list[np.ndarray] = []
+        self._neighbours: list[np.ndarray] = []
         self.kernel_seconds = 0.0
         self._set_leader(0 if params.has_leader else -1)
         # the groups as plain tuples (fast to type for Numba; see vicsek.run_chunk); the
@@ -352,6 +360,7 @@ class Simulation:
         ns = int(self.counters.n_samples[0])
         if ns:
             self._samples.append(self.reductions.samples[:ns].copy())
+            self._neighbours.append(self.reductions.neighbours[:ns].copy())
             self.counters.n_samples[0] = 0
 
     def records(self) -> list[np.ndarray]:
@@ -365,6 +374,10 @@ class Simulation:
         """Polarization sampled every ``sample_every`` recorded frames so far."""
         return np.concatenate(self._samples) if self._samples else np.zeros(0)
 
+    def neighbour_samples(self) -> np.ndarray:
+        """Mean neighbours within R per particle, on the frames of the polarization samples."""
+        return np.concatenate(self._neighbours) if self._neighbours else np.zeros(0)
+
     # -- checkpoints ----------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume, as NumPy arrays (``np.savez``-able, no pickle)."""
@@ -375,6 +388,7 @@ class Simulation:
         for k, rec in enumerate(self.records()):
             out[f"records_{k}"] = rec
         out["samples"] = self.polarization_samples()
+        out["neighbour_samples"] = self.neighbour_samples()
         out["kernel_seconds"] = np.array(self.kernel_seconds)
         out["params_json"] = np.array(json.dumps(self.params.canonical(), sort_keys=True))
         return out
@@ -406,6 +420,10 @@ class Simulation:
             for j in range(k)
         ]
         sim._samples = [np.asarray(state["samples"], np.float64)]
+        # checkpoints written before the neighbour probe lack it: NaN for those samples
+        nbr = state.get("neighbour_samples")
+        nbr = np.full(sim._samples[0].shape, np.nan) if nbr is None else nbr
+        sim._neighbours = [np.asarray(nbr, np.float64).reshape(sim._samples[0].shape)]
         sim.kernel_seconds = float(state["kernel_seconds"])
         return sim
 
@@ -434,6 +452,7 @@ class Simulation:
             else float("nan"),
             n_particles=p.n_particles,
             leader_id_final=self.leader_id,
+            position_update=str(p.position_update),
         )
         return build_catalogue(
             thresholds=self.thresholds,
@@ -442,6 +461,7 @@ class Simulation:
             dropped=dropped,
             turning_hist=self.reductions.hist,
             polarization=self.polarization_samples(),
+            neighbours=self.neighbour_samples(),
             sample_every=p.sample_every,
             polarization_mean=float(self.counters.pol_sum[0]) / p.steps,
             activity=self.reductions.trace,

@@ -48,6 +48,19 @@ class Variant(StrEnum):
         return self not in (Variant.STANDARD, Variant.FIXED_LEADER)
 
 
+class PositionUpdate(StrEnum):
+    """Which heading moves a particle (DESIGN's model step 3; docs/model.md).
+
+    ``current``: ``r(t+1) = r(t) + v0 e(t)``, the paper's Eq. 1 (the default:
+    every run stored before the option existed is of this model). ``new``:
+    ``r(t+1) = r(t) + v0 e(t+1)``, the update of Gregoire and Chate and of the
+    published Vicsek codes of one of the paper's authors.
+    """
+
+    CURRENT = "current"
+    NEW = "new"
+
+
 class Selection(StrEnum):
     """Which avalanches an analysis counts (:mod:`cascadesweep.analysis.selection`).
 
@@ -128,6 +141,10 @@ class SimulationParams(BaseModel):
     R: float = Field(default=1.0, gt=0.0, description="interaction radius")
     v0: float = Field(default=0.03, gt=0.0, description="speed")
     variant: Variant = Field(default=Variant.PERTURBED_LEADER, description="model variant")
+    position_update: PositionUpdate = Field(
+        default=PositionUpdate.CURRENT,
+        description="heading that moves a particle: current (e(t), Eq. 1) or new (e(t+1))",
+    )
     leader_weight: float = Field(default=1.0, gt=0.0, description="leader counted w times")
     perturb_every: int = Field(default=250, ge=1, description="steps between perturbations")
     perturb_amplitude: float | None = Field(
@@ -221,10 +238,14 @@ class SimulationParams(BaseModel):
     def canonical(self) -> dict[str, Any]:
         """Canonical mapping of everything that changes the result (for run keys).
 
-        The parameters, the catalogue's schema version and the kernels'
-        results version (:data:`cascadesweep.kernels.RESULTS_VERSION`).
+        The parameters (``position_update`` only when not the default
+        ``current``), the catalogue's schema version and the kernels' results
+        version (:data:`cascadesweep.kernels.RESULTS_VERSION`).
         """
         data = self.model_dump(mode="json")
+        if self.position_update is PositionUpdate.CURRENT:
+            # the default is left out, so every run stored before the option keeps its key
+            del data["position_update"]
         data["schema_version"] = SCHEMA_VERSION
         data["results_version"] = RESULTS_VERSION
         return data

@@ -9,7 +9,7 @@ from cascadesweep.cli._base import Command
 from cascadesweep.cli._options import (
     OVERWRITE,
 )
-from cascadesweep.params import Variant
+from cascadesweep.params import PositionUpdate, Variant
 
 
 @app.command("simulate", cls=Command)
@@ -21,6 +21,12 @@ def simulate_cmd(
     v0: float = typer.Option(0.03, "--v0", help="Speed."),
     variant: Variant = typer.Option(
         Variant.PERTURBED_LEADER, "--variant", help="Model variant.", case_sensitive=False
+    ),
+    position_update: PositionUpdate = typer.Option(
+        PositionUpdate.CURRENT,
+        "--position-update",
+        help="Heading that moves a particle: current (e(t), the paper's Eq. 1) or new (e(t+1)).",
+        case_sensitive=False,
     ),
     leader_weight: float = typer.Option(1.0, "--leader-weight", help="Leader counted w times."),
     perturb_every: int = typer.Option(250, "--perturb-every", help="Steps between perturbations."),
@@ -61,7 +67,8 @@ def simulate_cmd(
     from cascadesweep.preflight import check_output_location
 
     kwargs: dict[str, object] = dict(
-        L=L, eta=eta, rho=rho, R=R, v0=v0, variant=variant, leader_weight=leader_weight,
+        L=L, eta=eta, rho=rho, R=R, v0=v0, variant=variant, position_update=position_update,
+        leader_weight=leader_weight,
         perturb_every=perturb_every, perturb_amplitude=perturb_amplitude, steps=steps,
         warmup=warmup, seed=seed, sample_every=sample_every, trace_frames=trace_frames,
     )  # fmt: skip

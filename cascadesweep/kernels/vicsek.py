@@ -10,11 +10,15 @@ leadership"), from ``(r(t), theta(t))`` to ``t + 1``:
    once (with weight ``w``) whether or not it is a neighbour, a short-range
    leader only when it is one; ``theta_i(t+1) = angle(V_i) + eta xi_i`` with
    ``xi_i ~ U[-pi, pi]``. The leader keeps its heading;
-3. ``r_i(t+1) = r_i(t) + v_i(t)`` (velocity at t), mod L;
+3. ``r_i(t+1) = r_i(t) + v0 e_i(t)`` (velocity at t, the paper's Eq. 1:
+   ``position_update = "current"``, the default) or ``r_i(t+1) = r_i(t) +
+   v0 e_i(t+1)`` (the new heading, as in Gregoire and Chate and the published
+   Vicsek codes of one of the paper's authors: ``"new"``), mod L. The leader
+   moves with the heading it keeps, the same under both;
 4. turning angle of every follower ``phi_i = |wrap(theta_i(t+1) - theta_i(t))|``.
 
 How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15,
-``tests/test_kernels_step.py``):
+``tests/unit/kernels/test_vicsek.py``):
 
 * headings are stored as unit vectors ``(c, s) = (cos theta, sin theta)``, so
   the neighbour sums need no transcendental function;
@@ -71,6 +75,9 @@ PERTURBED_LEADER = 2
 SHORT_RANGE_LEADER = 3
 SWITCHING_LEADER = 4
 
+CURRENT_HEADING = 0  # r(t+1) = r(t) + v0 e(t)
+NEW_HEADING = 1  # r(t+1) = r(t) + v0 e(t+1)
+
 
 class Particles(NamedTuple):
     """Particle state, stored in cell order (the kernel re-sorts it in place)."""
@@ -100,6 +107,7 @@ class Config(NamedTuple):
     n: int  # particles
     nc: int  # cells per side of the list grid
     variant: int  # STANDARD ... SWITCHING_LEADER
+    position_update: int  # CURRENT_HEADING (the paper's Eq. 1) or NEW_HEADING
     perturb_every: int
     warmup: int
     total: int  # warm-up + recorded steps
@@ -136,6 +144,7 @@ class Reductions(NamedTuple):
     prev_counts: np.ndarray  # int64[K], active counts of the last warm-up frame
     trace: np.ndarray  # int64[K, T], active counts of the first T recorded frames
     samples: np.ndarray  # float64[S], polarization samples (Counters.n_samples filled)
+    neighbours: np.ndarray  # float64[S], mean neighbours within R per particle, same frames
 
 
 class Detector(NamedTuple):
@@ -303,6 +312,35 @@ def _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy, ids, key,
 
 
 @njit(cache=True, nogil=True)
+def count_neighbours(x, y, nb_start, nb, interior, L, R2):
+    """Mean number of neighbours within R per particle (self excluded), from the half lists.
+
+    The stationarity probe of a run: a condensing flock's count grows. The
+    same squared-distance test as the pair loop; called on sampled frames only
+    (once every ``sample_every``), so it costs about 1/sample_every of a step.
+    """
+    n = x.shape[0]
+    half_L = 0.5 * L
+    pairs = 0
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        if interior[i]:
+            for e in range(nb_start[i], nb_start[i + 1]):
+                j = nb[e]
+                dx = x[j] - xi
+                dy = y[j] - yi
+                pairs += 1 if dx * dx + dy * dy <= R2 else 0
+        else:
+            for e in range(nb_start[i], nb_start[i + 1]):
+                j = nb[e]
+                dx = min_image(x[j] - xi, L, half_L)
+                dy = min_image(y[j] - yi, L, half_L)
+                pairs += 1 if dx * dx + dy * dy <= R2 else 0
+    return 2.0 * pairs / n
+
+
+@njit(cache=True, nogil=True)
 def _leader_candidates(x, y, ls, L, r_list, cand):
     """Slots within ``r_list`` of the leader (brute force, once per list build)."""
     half_L = 0.5 * L
@@ -319,7 +357,9 @@ def _leader_candidates(x, y, ls, L, r_list, cand):
 
 
 @njit(cache=True, inline="always")
-def _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale, chord2, approx):
+def _update_one(
+    i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale, chord2, approx, new_heading
+):
     """Particle ``i`` of pass 2, given the sine and cosine of its noise angle."""
     cl, sl, w_in, w_out = lead
     w = w_in if leader_flag[i] else w_out
@@ -352,8 +392,10 @@ def _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_sca
     base = p if low else 0.5 * math.pi - p
     phi = math.pi - base if dot < 0.0 else base
     approx[i] = phi * bin_scale
-    xx = x[i] + v0 * ci
-    yy = y[i] + v0 * si
+    mx = cnew if new_heading else ci  # a select: the loop stays branch-free
+    my = snew if new_heading else si
+    xx = x[i] + v0 * mx
+    yy = y[i] + v0 * my
     xx = xx + L if xx < 0.0 else xx
     xx = xx - L if xx >= L else xx
     yy = yy + L if yy < 0.0 else yy
@@ -366,8 +408,9 @@ def _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_sca
 
 @njit(cache=True, nogil=True)
 def _update(
-    x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2, approx
-):
+    x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2, approx,
+    new_heading,
+):  # fmt: skip
     """Pass 2 (branch-free, vectorised): leader term, new headings, turns, moves.
 
     ``lead = (cos, sin, w_in, w_out)``: the leader's heading and the weight it
@@ -380,18 +423,19 @@ def _update(
 
     Noise angles up to pi/4 (``eta < 1/4``) take :func:`sincos_quarter`, the
     same bits as :func:`sincos` there without its quadrant reduction.
+    ``new_heading``: move with ``e(t+1)`` instead of ``e(t)``.
     """
     n = x.shape[0]
     if noise_scale <= _QUARTER_SAFE:
         for i in range(n):
             sa, ca = sincos_quarter(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
             _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
-                        chord2, approx)  # fmt: skip
+                        chord2, approx, new_heading)  # fmt: skip
     else:
         for i in range(n):
             sa, ca = sincos(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
             _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
-                        chord2, approx)  # fmt: skip
+                        chord2, approx, new_heading)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -494,12 +538,13 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
     red = Reductions(*red)
     det = Detector(*det)
     x, y, c, s, ids, cell_start = particles
-    thr_chord2, edge_chord2, hist, counts, prev_counts, trace, samples = red
+    thr_chord2, edge_chord2, hist, counts, prev_counts, trace, samples, nbr_samples = red
     det_state, records, n_records, dropped = det
     vx, vy, chord2, approx, bits, leader_flag = work
     n = cfg.n
     nc = cfg.nc
     variant = cfg.variant
+    new_heading = cfg.position_update == NEW_HEADING
     every = cfg.perturb_every
     warmup = cfg.warmup
     total = cfg.total
@@ -568,6 +613,9 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
             if has_leader:
                 n_cand = _leader_candidates(x, y, counters.leader_slot[0], L, r_list, cand)
 
+        sampled = recording and frame % sample_every == 0
+        nbr = count_neighbours(x, y, nb_start, nb, interior, L, R2) if sampled else 0.0
+
         # 1. leader perturbation
         ls = counters.leader_slot[0]
         if has_leader and _is_perturbation(step, variant, warmup, every):
@@ -598,10 +646,22 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
         noise_key = stream_key(seed, STREAM_NOISE, step)
         _neighbour_sums(x, y, c, s, nb_start, nb, interior, L, R2, vx, vy, ids, noise_key, bits)
         lead = (cl, sl, weight - 1.0, weight if mode == 1 else 0.0)
+        xl = 0.0
+        yl = 0.0
+        if has_leader and new_heading:  # its own e(t+1) is the heading it keeps
+            xl = x[ls] + v0 * cl
+            yl = y[ls] + v0 * sl
         _update(
             x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2,
-            approx,
+            approx, new_heading,
         )  # fmt: skip
+        if has_leader and new_heading:
+            xl = xl + L if xl < 0.0 else xl
+            xl = xl - L if xl >= L else xl
+            yl = yl + L if yl < 0.0 else yl
+            yl = yl - L if yl >= L else yl
+            x[ls] = xl
+            y[ls] = yl
         for e in range(n_cand):  # clear the flags (positions have moved: no distance test)
             leader_flag[cand[e]] = 0
         if has_leader:  # the leader keeps its heading
@@ -618,9 +678,10 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
                 censor_open(det_state, prev_counts)
             pol = math.sqrt(sum_c * sum_c + sum_s * sum_s) / n
             counters.pol_sum[0] += pol
-            if frame % sample_every == 0:
+            if sampled:
                 ns = counters.n_samples[0]
                 samples[ns] = pol
+                nbr_samples[ns] = nbr
                 counters.n_samples[0] = ns + 1
             if frame < n_trace:
                 for k in range(n_thr):

@@ -24,6 +24,7 @@ every problem at once, each with the dotted path of its field
       max_seeds: 1000                # per (L, eta) when target_avalanches is set
     model:                           # defaults: cascadesweep.params.SimulationParams
       variant: perturbed_leader
+      position_update: current      # current: r += v0 e(t) (Eq. 1) | new: r += v0 e(t+1)
       rho: 1.0
       R: 1.0
       v0: 0.03
@@ -97,6 +98,7 @@ from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, local_path
 from cascadesweep.params import (
+    PositionUpdate,
     SimulationParams,
     Variant,
     absolute_label,
@@ -284,6 +286,7 @@ class ModelSettings(_Strict):
     """
 
     variant: Variant = _like("variant")
+    position_update: PositionUpdate = _like("position_update")
     rho: StrictFloat = _like("rho")
     R: StrictFloat = _like("R")
     v0: StrictFloat = _like("v0")
@@ -512,6 +515,7 @@ class SweepConfig(_Strict):
             R=m.R,
             v0=m.v0,
             variant=Variant(variant) if variant is not None else self.variants[0],
+            position_update=m.position_update,
             leader_weight=m.leader_weight,
             perturb_every=m.perturb_every,
             perturb_amplitude=m.perturb_amplitude,

@@ -60,7 +60,12 @@ import fsspec
 import numpy as np
 import xarray as xr
 
-from cascadesweep.catalogue import concat_catalogues, stack_runs, upgrade_catalogue
+from cascadesweep.catalogue import (
+    concat_catalogues,
+    stack_runs,
+    upgrade_catalogue,
+    without_implicit_indexes,
+)
 from cascadesweep.errors import StoreError
 from cascadesweep.sweep.config import is_url
 from cascadesweep.sweep.files import (
@@ -72,7 +77,7 @@ from cascadesweep.sweep.files import (
     json_scalar,
 )
 from cascadesweep.sweep.lease import LEASE_TTL_S, Lease, claim_lease, lease_is_stale
-from cascadesweep.sweep.summary import TIMING_FIELDS, RunSummary, run_summary, summary_digest
+from cascadesweep.sweep.summary import RunSummary, run_summary, same_summary, summary_digest
 
 MARKER_ATTR = "cascadesweep_complete"
 MARKER_FORMAT = 2
@@ -329,11 +334,7 @@ class RunStore:
                 fresh = dict(run_summary(key, self._open(key)))
             except (OSError, ValueError, KeyError) as exc:  # unreadable despite its digests
                 raise StoreError(f"run {key} in {self.url} cannot be read: {exc}") from exc
-            stored = dict(marker["summary"])
-            for name in TIMING_FIELDS:
-                fresh.pop(name, None)
-                stored.pop(name, None)
-            ok = fresh == stored
+            ok = same_summary(fresh, marker["summary"])
         return ok
 
     # -- write ---------------------------------------------------------------------------
@@ -364,7 +365,7 @@ class RunStore:
 
     @staticmethod
     def _to_zarr(ds: xr.Dataset, target: Any) -> None:
-        ds = ds.copy()
+        ds = without_implicit_indexes(ds).copy()
         for var in ds.variables.values():
             var.encoding = {}
         ds.to_zarr(target, mode="w-", zarr_format=3, consolidated=False)

@@ -6,7 +6,9 @@ data by ``RunStore.verify_run(key, summary=True)``. Lists are per threshold
 rule, in the run's rule order (ascending by value). ``since_hist`` and
 ``first_hist`` are the histograms of ``since_perturbation`` from which the
 avalanche selections (:mod:`cascadesweep.analysis.selection`) are counted
-without opening the catalogue.
+without opening the catalogue. ``blocks`` holds the run's stationarity block
+statistics (:func:`cascadesweep.analysis.stationarity.block_statistics`);
+summaries written before the probe lack it and stay valid.
 """
 
 from __future__ import annotations
@@ -14,15 +16,24 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.selection import perturbation_histograms
+from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, block_statistics
 from cascadesweep.params import Variant
 
-__all__ = ["MAX_SINCE_BINS", "TIMING_FIELDS", "RunSummary", "run_summary", "summary_digest"]
+__all__ = [
+    "MAX_SINCE_BINS",
+    "OPTIONAL_FIELDS",
+    "TIMING_FIELDS",
+    "RunSummary",
+    "run_summary",
+    "same_summary",
+    "summary_digest",
+]
 
 #: Histograms of since_perturbation in a summary hold at most this many bins.
 MAX_SINCE_BINS = 4096
@@ -48,10 +59,14 @@ class RunSummary(TypedDict):
     particle_updates: float
     schema_version: int
     results_version: int
+    position_update: NotRequired[str]  # "new" only: the default ("current") is left out
+    blocks: NotRequired[dict[str, Any]]  # stationarity probe (absent in runs stored before it)
 
 
 #: Summary fields that are timings, not data (left out of the recomputation check).
 TIMING_FIELDS = ("kernel_seconds",)
+#: Summary fields added later: a stored summary without them is complete.
+OPTIONAL_FIELDS = ("position_update", "blocks")
 
 
 def run_summary(key: str, ds: xr.Dataset) -> RunSummary:
@@ -80,7 +95,7 @@ def run_summary(key: str, ds: xr.Dataset) -> RunSummary:
         else:
             since_hist.append([])
             first_hist.append([])
-    return RunSummary(
+    out = RunSummary(
         key=key,
         L=int(attrs["L"]),
         eta=float(attrs["eta"]),
@@ -99,6 +114,27 @@ def run_summary(key: str, ds: xr.Dataset) -> RunSummary:
         schema_version=int(attrs.get("upgraded_from_schema", attrs.get("schema_version", 0))),
         results_version=int(attrs.get("results_version", 0)),
     )
+    if str(attrs.get("position_update", "current")) != "current":
+        out["position_update"] = str(attrs["position_update"])
+    if "neighbours" in ds and steps >= DEFAULT_BLOCKS:
+        out["blocks"] = block_statistics(ds)
+    return out
+
+
+def same_summary(fresh: Mapping[str, Any], stored: Mapping[str, Any]) -> bool:
+    """Whether a recomputed summary agrees with a stored one.
+
+    Timings are left out, and so are the :data:`OPTIONAL_FIELDS` a stored
+    summary lacks (it was written before they existed).
+    """
+    fresh, stored = dict(fresh), dict(stored)
+    for name in TIMING_FIELDS:
+        fresh.pop(name, None)
+        stored.pop(name, None)
+    for name in OPTIONAL_FIELDS:
+        if name not in stored:
+            fresh.pop(name, None)
+    return fresh == stored
 
 
 def summary_digest(summary: Mapping[str, Any]) -> str:

@@ -261,6 +261,7 @@ def get_sweep_run_id(
         "seeds": json.dumps(g.seeds),
         "target_avalanches": str(g.target_avalanches),
         "variant": ",".join(v.value for v in cfg.variants),
+        "position_update": m.position_update.value,
         "perturbations_per_run": str(m.perturbations),
         "perturb_every": str(m.perturb_every),
         "warmup": str(m.warmup),
@@ -539,6 +540,7 @@ class SweepTracker:
                         "rule": c.rule,
                         "threshold_rad": c.threshold,
                         "variant": c.variant or self.cfg.variants[0].value,
+                        "position_update": self.cfg.model.position_update.value,
                     },
                     metrics={
                         "runs_done": c.runs_done,

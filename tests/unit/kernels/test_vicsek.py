@@ -68,8 +68,11 @@ def oracle_step(params, x, y, theta, leader, step):
     new_theta = wrap(np.arctan2(vy, vx) + params.eta * np.pi * xi)
     if has_leader:
         new_theta[leader] = theta[leader]
-    new_x = np.mod(x + params.v0 * np.cos(theta), L)
-    new_y = np.mod(y + params.v0 * np.sin(theta), L)
+    # the moving heading: e(t) (the paper's Eq. 1) or e(t+1); the leader's e(t+1) is the
+    # heading it keeps, so it moves the same under both
+    moving = new_theta if params.position_update == "new" else theta
+    new_x = np.mod(x + params.v0 * np.cos(moving), L)
+    new_y = np.mod(y + params.v0 * np.sin(moving), L)
     phi = np.abs(wrap(new_theta - theta))
     if has_leader:
         phi[leader] = np.nan
@@ -121,15 +124,16 @@ VARIANT_CASES = [
 ]
 
 
+@pytest.mark.parametrize("update", ["current", "new"])
 @pytest.mark.parametrize("case", VARIANT_CASES, ids=lambda c: "-".join(map(str, c.values())))
 @pytest.mark.parametrize("step", [0, 1])  # step 0 perturbs the leader, step 1 does not
 @pytest.mark.parametrize("eta", [0.15, 0.35])  # noise angles within pi/4 take sincos_quarter
-def test_one_step_matches_oracle(rng, case, step, eta):
+def test_one_step_matches_oracle(rng, case, step, eta, update):
     n, L = 300, 16
     thresholds = (0.2, 0.5, 1.5, 2.9)
     params = SimulationParams(
         L=L, rho=n / L**2, eta=eta, warmup=0, steps=10, perturb_every=2,
-        thresholds=thresholds, threshold_factors=(), seed=7, **case,
+        thresholds=thresholds, threshold_factors=(), seed=7, position_update=update, **case,
     )  # fmt: skip
     x, y, theta = configuration(rng, n, L)
     sim = Simulation.from_configuration(params, x, y, theta, leader=0, step=step)
@@ -163,17 +167,18 @@ def test_leader_inside_and_outside_neighbourhoods(rng):
     assert np.sum((dx**2 + dy**2 <= 1.0) & (raw > 1.0)) >= 1
 
 
+@pytest.mark.parametrize("update", ["current", "new"])
 @pytest.mark.parametrize(
     "case",
     [dict(variant="standard"), dict(variant="perturbed_leader"), dict(variant="switching_leader")],
     ids=lambda c: c["variant"],
 )
-def test_many_steps_match_oracle(rng, case):
+def test_many_steps_match_oracle(rng, case, update):
     """Twenty steps with a fast speed (lists rebuilt every other step, cells re-sorted)."""
     n, L = 200, 12
     params = SimulationParams(
         L=L, rho=n / L**2, eta=0.3, v0=0.2, warmup=3, steps=20, perturb_every=5,
-        threshold_factors=(2.5,), seed=11, **case,
+        threshold_factors=(2.5,), seed=11, position_update=update, **case,
     )  # fmt: skip
     x, y, theta = configuration(rng, n, L)
     sim = Simulation.from_configuration(params, x, y, theta, leader=0)
@@ -209,3 +214,55 @@ def test_zero_alignment_vector_gives_angle_zero():
     _, _, ktheta, _, _ = kernel_arrays(sim)
     assert abs(ktheta[0]) < 1e-15 and abs(ktheta[1]) < 1e-15
     assert abs(ktheta[2] - 1.0) < 1e-15
+
+
+def oracle_neighbours(params, x, y):
+    """Mean neighbours within R per particle (self excluded), every pair tested."""
+    L = float(params.L)
+    dx = x[None, :] - x[:, None]
+    dy = y[None, :] - y[:, None]
+    dx -= L * np.round(dx / L)
+    dy -= L * np.round(dy / L)
+    near = dx**2 + dy**2 <= params.R**2
+    return (near.sum() - x.shape[0]) / x.shape[0]
+
+
+@pytest.mark.parametrize("update", ["current", "new"])
+def test_neighbour_samples_match_oracle(rng, update):
+    """The stationarity probe counts the neighbours of the sampled frames' positions."""
+    n, L = 250, 12
+    params = SimulationParams(
+        L=L, rho=n / L**2, eta=0.3, v0=0.2, warmup=2, steps=12, perturb_every=5,
+        sample_every=3, threshold_factors=(2.5,), seed=5, position_update=update,
+    )  # fmt: skip
+    x, y, theta = configuration(rng, n, L)
+    sim = Simulation.from_configuration(params, x, y, theta, leader=0)
+    expected = []
+    for step in range(params.warmup + params.steps):
+        frame = step - params.warmup
+        if frame >= 0 and frame % params.sample_every == 0:
+            kx, ky, *_ = kernel_arrays(sim)  # positions at the start of the sampled step
+            expected.append(oracle_neighbours(params, kx, ky))
+        assert sim.advance(1) == 1
+    got = sim.neighbour_samples()
+    assert got.shape == (4,)
+    assert np.allclose(got, expected, rtol=0, atol=1e-12)
+    assert np.all(got > 0)
+
+
+def test_position_updates_differ_only_in_positions(rng):
+    """One step from the same state: same headings and turns, positions moved by e(t) or e(t+1)."""
+    n, L = 200, 12
+    out = {}
+    x, y, theta = configuration(rng, n, L)
+    for update in ("current", "new"):
+        params = SimulationParams(
+            L=L, rho=n / L**2, eta=0.3, warmup=0, steps=5, perturb_every=5,
+            threshold_factors=(2.5,), seed=3, position_update=update,
+        )  # fmt: skip
+        sim = Simulation.from_configuration(params, x, y, theta, leader=0)
+        sim.advance(1)
+        out[update] = kernel_arrays(sim)
+    cur, new = out["current"], out["new"]
+    assert np.array_equal(cur[3], new[3]) and np.array_equal(cur[4], new[4])
+    assert np.max(periodic_diff(cur[0], new[0], L)) > 1e-3

@@ -190,7 +190,8 @@ def test_a_schema_1_run_is_still_read_with_rule_labels(tmp_path):
     group = root / "runs" / "k"
     old = xr.open_zarr(group, consolidated=False).load()
     old = old.drop_vars(
-        ["rule", "threshold_rule", "threshold_index", "turning_bin", "sample", "trace_frame"]
+        ["rule", "threshold_rule", "threshold_index", "turning_bin", "sample", "trace_frame"],
+        errors="ignore",  # a store leaves trace_frame out (catalogue.IMPLICIT_INDEXES)
     )
     old.attrs.update(
         schema_version=1, threshold_factors="[2.5]", thresholds="[0.5]", eta=1.2 / (2.5 * np.pi)
