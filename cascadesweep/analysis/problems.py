@@ -44,6 +44,7 @@ class ProblemCode(StrEnum):
     """What went wrong, one code per kind of problem (values are stable identifiers)."""
 
     # inputs of a fit
+    DRIFTING_STATE = "drifting_state"  # the recording drifts (analysis.stationarity)
     FEW_AVALANCHES = "few_avalanches"  # fewer avalanches per size than asked
     SINGLE_RUN = "single_run"  # a size with one run: no bootstrap error
     FEW_RUNS_PER_CURVE = "few_runs_per_curve"  # collapse curves with < 2 runs

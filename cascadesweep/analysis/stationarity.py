@@ -43,7 +43,10 @@ __all__ = [
     "Drift",
     "block_statistics",
     "block_values",
+    "cell_drifts",
     "drift",
+    "drift_label",
+    "drifting",
 ]
 
 DEFAULT_BLOCKS = 10
@@ -208,3 +211,36 @@ def drift(values: Sequence[float] | np.ndarray) -> Drift:
     resid = y - y.mean() - slope * xc
     sigma2 = float(resid @ resid) / (y.shape[0] - 2)
     return Drift(slope * span, math.sqrt(sigma2 / sxx) * span, float(y.mean()))
+
+
+#: Short names of the quantities in one-line summaries (``status``).
+SHORT_NAMES = {
+    "neighbours": "nb",
+    "polarization": "pol",
+    "rate": "rate",
+    "rate_early": "rate_e",
+    "duration_early": "dur_e",
+    "size_early": "size_e",
+}
+
+
+def cell_drifts(blocks: Sequence[Mapping[str, Any]], rule: str) -> dict[str, Drift]:
+    """The drift of every block quantity of one cell (its runs' blocks pooled), for ``rule``."""
+    return {q: drift(block_values(blocks, q, rule)) for q in BLOCK_QUANTITIES}
+
+
+def drifting(drifts: Mapping[str, Drift]) -> list[str]:
+    """The quantities that drift (:attr:`Drift.drifts`), in :data:`BLOCK_QUANTITIES` order."""
+    return [q for q in BLOCK_QUANTITIES if q in drifts and drifts[q].drifts]
+
+
+def drift_label(drifts: Mapping[str, Drift] | None) -> str:
+    """One word for a table: ``-`` (no probe), ``steady``, or the worst drift (``nb+12σ``)."""
+    if not drifts or all(not math.isfinite(d.delta) for d in drifts.values()):
+        return "-"
+    bad = drifting(drifts)
+    if not bad:
+        return "steady"
+    worst = max(bad, key=lambda q: abs(drifts[q].z))
+    z = drifts[worst].z
+    return f"{SHORT_NAMES[worst]}{z:+.0f}σ"

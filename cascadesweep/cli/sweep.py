@@ -100,6 +100,14 @@ def sweep_status(
     force: bool = FORCE,
 ) -> None:
     """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
+    from cascadesweep.analysis.problems import ProblemCode
+    from cascadesweep.analysis.stationarity import (
+        DEFAULT_BLOCKS,
+        REL_DRIFT,
+        Z_DRIFT,
+        drift_label,
+        drifting,
+    )
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
@@ -119,6 +127,7 @@ def sweep_status(
         header += f" {sel:>10} {'window':>7}"
     if cfg.multi_variant:
         header = f"{'variant':>18} " + header
+    header += f" {'drift':>9}"
     typer.echo(header + ("  target" if targets else ""))
     for c in cells:
         line = (
@@ -130,12 +139,22 @@ def sweep_status(
             line += f" {c.selected:>10} {window:>7}"
         if cfg.multi_variant:
             line = f"{c.variant or '':>18} " + line
+        line += f" {drift_label(c.drifts):>9}"
         if c.rule in targets:
             target = targets[c.rule]
             line += f"  {min(c.selected, target) * 100 // target:>3}% of {target}"
         typer.echo(line)
     done = sum(1 for s in specs if s.key in summaries)
     typer.echo(f"runs: {done}/{len(specs)} complete")
+    drifted = [c for c in cells if drifting(c.drifts)]
+    if drifted:
+        typer.echo(
+            f"{ProblemCode.DRIFTING_STATE}: {len(drifted)} cells drift over their recording "
+            f"(first to last of {DEFAULT_BLOCKS} blocks, |z| > {Z_DRIFT:g} and > {REL_DRIFT:.0%}"
+            f"): {name_some([c.cell_id for c in drifted])}; their exponents average a transient"
+        )
+    if any(not c.drifts for c in cells if c.runs_done):
+        typer.echo("drift '-': runs stored before the stationarity probe (or without leader)")
     for line in foreign_runs_report(summaries, {s.key for s in specs}):
         typer.echo(line)
     torn = store.torn_keys() if store.exists() else set()

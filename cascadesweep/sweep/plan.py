@@ -35,6 +35,7 @@ from cascadesweep.analysis.selection import (
     choose_window,
     selected_count,
 )
+from cascadesweep.analysis.stationarity import Drift, cell_drifts
 from cascadesweep.params import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 
@@ -305,6 +306,8 @@ class CellStatus:
     particle_updates: float = 0.0
     keys_done: list[str] = field(default_factory=list)
     variant: str | None = None  # set in sweeps over several variants
+    #: stationarity (analysis.stationarity.cell_drifts) over the runs with a probe; empty: none
+    drifts: dict[str, Drift] = field(default_factory=dict)
 
     @property
     def cell_id(self) -> str:
@@ -357,6 +360,10 @@ def summarize_cells(
             c.particle_updates += float(summary.get("particle_updates", 0.0))
             c.keys_done.append(spec.key)
     for (variant, L, eta), done in groups.items():
+        blocks = [s["blocks"] for s in done if "blocks" in s]
+        if blocks and len({int(b["n_blocks"]) for b in blocks}) == 1:
+            for rule in cfg.grid.thresholds:
+                cells[(variant, L, eta, rule.label)].drifts = cell_drifts(blocks, rule.label)
         windows = cell_windows(cfg, done)
         for label, n in selected_counts(cfg, done).items():
             cells[(variant, L, eta, label)].selected = n
