@@ -53,6 +53,7 @@ from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
+from cascadesweep.jobs.stationarity import stationarity_section
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
 
@@ -620,6 +621,11 @@ def build_report(
     )  # fmt: skip
     if conv:
         res.numbers["convergence"] = conv
+    stat = stationarity_section(
+        store, mine, keys, rules, lambda fig, name: _save(fig, out, name, res), lines, say
+    )
+    if stat:
+        res.numbers["stationarity"] = stat
     _order_section(runs, out, res, lines)
     _standard_section(by_selection.get("all"), out, res, lines)
     res.markdown = "\n".join(lines) + "\n"

@@ -1,0 +1,154 @@
+"""The report's stationarity section: does each cell's recording drift?
+
+Per (eta, L) group of runs: the block statistics of the runs
+(:mod:`cascadesweep.analysis.stationarity`), from their summaries, or computed
+from their catalogues for runs stored before the probe (those have no
+``neighbours``: the density column reads n/a). Per cell: the change from the
+first to the last block of every quantity in standard errors; cells whose
+recording drifts carry the problem code ``drifting_state``, and so does every
+finite-size cell (eta, rule) that fits a drifting size. A figure shows the
+neighbours and the early avalanche rate against time, one line per size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from cascadesweep.analysis.problems import ProblemCode
+from cascadesweep.analysis.stationarity import (
+    DEFAULT_BLOCKS,
+    REL_DRIFT,
+    Z_DRIFT,
+    Drift,
+    block_statistics,
+    block_values,
+    cell_drifts,
+    drifting,
+)
+
+__all__ = ["run_blocks", "stationarity_section"]
+
+_COLUMNS = ("neighbours", "polarization", "rate_early", "duration_early", "size_early")
+
+
+def run_blocks(
+    store: Any,
+    summaries: Mapping[str, Mapping[str, Any]],
+    keys: Iterable[str],
+    say: Callable[[str], None] = lambda _m: None,
+) -> dict[str, dict[str, Any]]:
+    """Key -> block statistics: the summary's, else computed from the run's catalogue."""
+    keys = list(keys)
+    out: dict[str, dict[str, Any]] = {}
+    for k in keys:
+        stored = summaries[k].get("blocks")
+        if stored is not None and stored.get("n_blocks") == DEFAULT_BLOCKS:
+            out[k] = stored
+    missing = [k for k in keys if k not in out]
+    if missing:
+        say(f"stationarity: {len(missing)} runs stored before the probe, blocks from catalogues")
+    for k in missing:
+        out[k] = block_statistics(store.open_run(k), DEFAULT_BLOCKS)
+    return out
+
+
+def _cell(d: Drift) -> str:
+    if not np.isfinite(d.delta):
+        return "n/a"
+    mark = " **drift**" if d.drifts else ""
+    return f"{d.mean:.3g}, {d.relative:+.1%} ({d.z:+.1f}σ){mark}"
+
+
+def stationarity_section(
+    store: Any,
+    summaries: Mapping[str, Mapping[str, Any]],
+    keys: Iterable[str],
+    rules: Iterable[str],
+    save: Callable[[Any, str], str],
+    lines: list[str],
+    say: Callable[[str], None] = lambda _m: None,
+) -> dict[str, Any]:
+    """Append the section to ``lines``; return its numbers (per group and rule)."""
+    keys = sorted(keys)
+    blocks = run_blocks(store, summaries, keys, say)
+    groups: dict[tuple[float, int], list[str]] = {}
+    for k in keys:
+        s = summaries[k]
+        if int(s.get("n_perturbations", 0)) > 0:
+            groups.setdefault((float(s["eta"]), int(s["L"])), []).append(k)
+    if not groups:
+        return {}
+    rules = list(rules)
+    lines += [
+        "## Stationarity",
+        "",
+        f"Each run's recording cut into {DEFAULT_BLOCKS} blocks; per cell the block values "
+        "pooled over its runs, a straight line fitted, and the change from the first to the "
+        "last block given as the mean, the relative change and its size in standard errors "
+        f"(residual scatter of the blocks). A quantity drifts when |z| > {Z_DRIFT:g} and the "
+        f"change exceeds {REL_DRIFT:.0%}. Early avalanches start within "
+        "0.3 perturbation periods of a perturbation (the induced proxy).",
+        "",
+    ]
+    numbers: dict[str, Any] = {}
+    flagged: dict[tuple[float, str], list[int]] = {}
+    header = "| eta | L | rule | runs | " + " | ".join(_COLUMNS) + " |"
+    lines += [header, "|" + "---|" * (4 + len(_COLUMNS))]
+    for (eta, L), mine in sorted(groups.items()):
+        for rule in rules:
+            drifts = cell_drifts([blocks[k] for k in mine], rule)
+            bad = drifting(drifts)
+            if bad:
+                flagged.setdefault((eta, rule), []).append(L)
+            numbers[f"eta={eta:g},L={L},{rule}"] = {
+                q: {"mean": d.mean, "delta": d.delta, "err": d.err, "z": d.z}
+                for q, d in drifts.items()
+            } | {"drifting": bad, "runs": len(mine)}
+            cells = " | ".join(_cell(drifts[q]) for q in _COLUMNS)
+            lines.append(f"| {eta:g} | {L} | {rule} | {len(mine)} | {cells} |")
+    lines.append("")
+    if flagged:
+        lines.append(f"Problem `{ProblemCode.DRIFTING_STATE}`: the exponents of these cells fit")
+        lines.append("sizes whose recording drifts (a time average over a transient):")
+        lines.append("")
+        for (eta, rule), sizes in sorted(flagged.items()):
+            lines.append(f"- eta = {eta:g}, {rule}: L = {', '.join(map(str, sorted(sizes)))}")
+    else:
+        lines.append("No cell drifts: every recording is a steady state by this test.")
+    lines.append("")
+    name = _figure(groups, blocks, rules[0], save)
+    lines += [f"![stationarity]({name})", ""]
+    numbers["flagged"] = {f"eta={e:g},{r}": s for (e, r), s in flagged.items()}
+    return numbers
+
+
+def _figure(
+    groups: Mapping[tuple[float, int], list[str]],
+    blocks: Mapping[str, Mapping[str, Any]],
+    rule: str,
+    save: Callable[[Any, str], str],
+) -> str:
+    import matplotlib.pyplot as plt
+
+    etas = sorted({eta for eta, _ in groups})
+    fig, axes = plt.subplots(2, len(etas), figsize=(4.2 * len(etas), 6.0), squeeze=False)
+    for col, eta in enumerate(etas):
+        sizes = sorted(L for e, L in groups if e == eta)
+        colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(sizes)))
+        for L, colour in zip(sizes, colours, strict=True):
+            mine = [blocks[k] for k in groups[(eta, L)]]
+            t = (np.arange(DEFAULT_BLOCKS) + 0.5) / DEFAULT_BLOCKS
+            axes[0, col].plot(t, block_values(mine, "neighbours"), "o-", color=colour, label=L)
+            axes[1, col].plot(t, block_values(mine, "rate_early", rule), "o-", color=colour)
+        axes[0, col].set_title(f"eta = {eta:g}")
+        axes[0, col].set_ylabel("neighbours within R")
+        axes[1, col].set_ylabel(f"early avalanches per period ({rule})")
+        axes[1, col].set_xlabel("time (fraction of the recording)")
+        axes[0, col].legend(title="L", fontsize=7, ncol=2)
+    fig.tight_layout()
+    name = save(fig, "stationarity")
+    plt.close(fig)
+    return name
