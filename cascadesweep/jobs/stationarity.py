@@ -7,7 +7,8 @@ from their catalogues for runs stored before the probe (those have no
 first to the last block of every quantity in standard errors; cells whose
 recording drifts carry the problem code ``drifting_state``, and so does every
 finite-size cell (eta, rule) that fits a drifting size. A figure shows the
-neighbours and the early avalanche rate against time, one line per size.
+neighbours (the polarization where no run has the probe) and the early
+avalanche rate against time, one line per size.
 """
 
 from __future__ import annotations
@@ -134,6 +135,9 @@ def _figure(
     import matplotlib.pyplot as plt
 
     etas = sorted({eta for eta, _ in groups})
+    # runs stored before the probe have no neighbours: their polarization instead
+    probe = any(np.isfinite(block_values([blocks[k]], "neighbours")).any() for k in blocks)
+    top = "neighbours" if probe else "polarization"
     fig, axes = plt.subplots(2, len(etas), figsize=(4.2 * len(etas), 6.0), squeeze=False)
     for col, eta in enumerate(etas):
         sizes = sorted(L for e, L in groups if e == eta)
@@ -141,10 +145,10 @@ def _figure(
         for L, colour in zip(sizes, colours, strict=True):
             mine = [blocks[k] for k in groups[(eta, L)]]
             t = (np.arange(DEFAULT_BLOCKS) + 0.5) / DEFAULT_BLOCKS
-            axes[0, col].plot(t, block_values(mine, "neighbours"), "o-", color=colour, label=L)
+            axes[0, col].plot(t, block_values(mine, top), "o-", color=colour, label=L)
             axes[1, col].plot(t, block_values(mine, "rate_early", rule), "o-", color=colour)
         axes[0, col].set_title(f"eta = {eta:g}")
-        axes[0, col].set_ylabel("neighbours within R")
+        axes[0, col].set_ylabel("neighbours within R" if probe else "polarization")
         axes[1, col].set_ylabel(f"early avalanches per period ({rule})")
         axes[1, col].set_xlabel("time (fraction of the recording)")
         axes[0, col].legend(title="L", fontsize=7, ncol=2)
