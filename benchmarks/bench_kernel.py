@@ -5,9 +5,14 @@ after JIT warm-up; medians of several repeats, in two states:
 
 * fresh: the first steps from a uniform random start, where every size has
   the same density and neighbour statistics (the test of cost linear in N);
-* steady: after the warm-up of a sweep run (5000 steps), the production rate.
-  The cost per particle grows with the neighbours per particle (printed), and
-  small boxes condense into denser clusters than large ones.
+* steady: after the warm-up of a sweep run, the production rate, under both
+  position updates (``current``: r += v0 e(t), the paper's Eq. 1, whose flock
+  keeps condensing at eta = 0.2; ``new``: r += v0 e(t+1), which stays near
+  uniform density). The default warm-up is the 50 000 steps of
+  configs/paper/fss_size_range_new_update.yaml, measured to reach the new
+  update's steady state (docs/results.md, "Stationarity"); the current update
+  has none, so its "steady" rate is the rate at that age. The cost per particle
+  grows with the neighbours per particle (printed).
 
 The baseline is the same step written with NumPy and scipy.spatial.cKDTree
 (periodic box) from a uniform start, measured in the same run. Also the peak
@@ -41,8 +46,10 @@ from cascadesweep.model import Simulation, make_params
 THRESHOLDS = dict(thresholds=(1.8, 2.0), threshold_factors=(2.5, 2.8))
 
 
-def params_for(L: int, steps: int = 10**7, warmup: int = 0, seed: int = 1):
-    return make_params(L=L, eta=0.2, steps=steps, warmup=warmup, seed=seed, **THRESHOLDS)
+def params_for(L: int, steps: int = 10**7, warmup: int = 0, seed: int = 1, update: str = "current"):
+    return make_params(
+        L=L, eta=0.2, steps=steps, warmup=warmup, seed=seed, position_update=update, **THRESHOLDS
+    )
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -81,12 +88,14 @@ def fresh_rate(L: int, repeats: int, seconds: float) -> tuple[float, float]:
     return float(np.median(rates)), float(np.median(nbrs))
 
 
-def steady_rate(L: int, repeats: int, seconds: float, warmup: int) -> tuple[float, float, float]:
+def steady_rate(
+    L: int, repeats: int, seconds: float, warmup: int, update: str
+) -> tuple[float, float, float]:
     """Median rate after ``warmup`` steps (the production state of a sweep run).
 
     Returns (updates per CPU second, per wall second, neighbours per particle at the end).
     """
-    sim = Simulation(params_for(L))
+    sim = Simulation(params_for(L, update=update))
     sim.advance(warmup)
     n = sim.params.n_particles
     cpu, _ = _timed(lambda: sim.advance(20))
@@ -192,38 +201,45 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", default=[32, 64, 128, 220])
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--warmup", type=int, default=None, help="steps before the steady rate")
+    ap.add_argument(
+        "--updates", nargs="*", default=["current", "new"], choices=["current", "new"],
+        help="position updates of the steady rate",
+    )  # fmt: skip
     args = ap.parse_args()
     repeats, seconds = (3, 0.5) if args.quick else (5, 2.0)
     if args.warmup is None:
-        args.warmup = 1000 if args.quick else 5000
+        args.warmup = 5000 if args.quick else 50_000
     warnings.simplefilter("ignore")
     threads = os.environ["NUMBA_NUM_THREADS"]
     print(f"one thread (NUMBA_NUM_THREADS={threads}), {repeats} repeats of ~{seconds:g} s, medians")
     print("perturbed leader, eta = 0.2, 4 thresholds")
     print("M/s = million particle-updates per CPU second (wall-clock rate in brackets)")
     print(f"fresh: the first {FRESH_STEPS} steps from a uniform start (same density at every L)")
-    print(f"steady: after {args.warmup} steps, as in a sweep run (small boxes condense)")
+    print(f"steady <update>: after {args.warmup} steps, as in a sweep run")
     print("ratio: fresh kernel rate / NumPy+cKDTree rate (both from a uniform start)")
-    header = (
-        f"{'L':>5} {'N':>7} {'fresh M/s':>10} {'nbrs':>5} {'steady M/s':>18} {'nbrs':>6}"
-        f" {'numpy M/s':>10} {'ratio':>6}"
-    )
-    print(header)
-    fresh, steady = {}, {}
+    header = f"{'L':>5} {'N':>7} {'fresh M/s':>10} {'nbrs':>5}"
+    for update in args.updates:
+        header += f" {'steady ' + update + ' M/s':>20} {'nbrs':>6}"
+    print(header + f" {'numpy M/s':>10} {'ratio':>6}")
+    fresh: dict[int, float] = {}
+    steady: dict[str, dict[int, float]] = {u: {} for u in args.updates}
     for L in args.sizes:
         f, f_nbrs = fresh_rate(L, repeats, seconds)
-        k, k_wall, nbrs = steady_rate(L, repeats, seconds, args.warmup)
+        line = f"{L:5d} {L * L:7d} {f / 1e6:10.2f} {f_nbrs:5.2f}"
+        for update in args.updates:
+            k, k_wall, nbrs = steady_rate(L, repeats, seconds, args.warmup, update)
+            steady[update][L] = k
+            line += f" {k / 1e6:11.2f} ({k_wall / 1e6:6.2f}) {nbrs:6.2f}"
         b = numpy_rate(L, repeats, seconds / 2)
-        fresh[L], steady[L] = f, k
-        print(
-            f"{L:5d} {L * L:7d} {f / 1e6:10.2f} {f_nbrs:5.2f} {k / 1e6:9.2f} ({k_wall / 1e6:5.2f})"
-            f" {nbrs:6.2f} {b / 1e6:10.3f} {f / b:6.1f}"
-        )
+        fresh[L] = f
+        print(line + f" {b / 1e6:10.3f} {f / b:6.1f}")
     if 32 in fresh and 220 in fresh:
-        print(
-            f"rate(L=220) / rate(L=32): fresh {fresh[220] / fresh[32]:.3f} (1 = cost linear in N), "
-            f"steady {steady[220] / steady[32]:.3f} (the L=32 box holds denser clusters)"
+        print(f"rate(L=220) / rate(L=32): fresh {fresh[220] / fresh[32]:.3f} (1 = linear in N)")
+    if {"current", "new"} <= set(args.updates):
+        ratios = ", ".join(
+            f"L={L}: {steady['new'][L] / steady['current'][L]:.2f}" for L in args.sizes
         )
+        print(f"steady rate new / current (same run): {ratios}")
     if not args.no_memory:
         big_steps = 10**5 if args.quick else 10**6
         (small, small_max, n_small), (big, big_max, n_big) = (
