@@ -144,8 +144,12 @@ class Simulation:
             variant=_VARIANT_CODES[params.variant],
             position_update=_POSITION_CODES[params.position_update],
             perturb_every=int(params.perturb_every),
-            warmup=int(params.warmup),
-            total=int(params.warmup + params.steps),
+            # a warm-up chosen from the state records nothing before its cap (_set_warmup)
+            warmup=int(params.warmup if params.warmup_auto is None else params.warmup_auto.cap),
+            total=int(
+                (params.warmup if params.warmup_auto is None else params.warmup_auto.cap)
+                + params.steps
+            ),
             sample_every=int(params.sample_every),
             seed=int(params.seed),
             rebuild_every=int(self._rebuild_every),
@@ -209,7 +213,14 @@ class Simulation:
         self._samples: list[np.ndarray] = []
         self._neighbours: list[np.ndarray] = []
         self.kernel_seconds = 0.0
+        #: the warm-up in steps (None until a warm-up chosen from the state has ended)
+        self.warmup_steps: int | None = params.warmup if params.warmup_auto is None else None
+        self.warmup_reached = True  # False: a chosen warm-up hit its cap
+        self.warmup_probes: list[tuple[int, float, float]] = []  # (step, neighbours, pol)
         self._set_leader(0 if params.has_leader else -1)
+        self._bind_kernel_args()
+
+    def _bind_kernel_args(self) -> None:
         # the groups as plain tuples (fast to type for Numba; see vicsek.run_chunk); the
         # arrays are only ever updated in place, so these stay valid
         groups = (
@@ -319,8 +330,8 @@ class Simulation:
     # -- running --------------------------------------------------------------------------
     @property
     def total_steps(self) -> int:
-        """Warm-up plus recorded steps."""
-        return self.params.warmup + self.params.steps
+        """Warm-up plus recorded steps (with a warm-up still being chosen: its cap)."""
+        return int(self.config.total)
 
     @property
     def done_steps(self) -> int:
@@ -339,14 +350,71 @@ class Simulation:
             raise ValueError(f"n_steps must be >= 0, got {n_steps}")
         taken = 0
         while taken < n_steps and not self.complete:
-            t0 = time.perf_counter()
-            particles, counters, config, work, reductions, detector = self._kernel_args
-            done = vicsek.run_chunk(
-                particles, counters, config, work, reductions, detector, n_steps - taken
-            )
-            self.kernel_seconds += time.perf_counter() - t0
-            taken += int(done)
-            self._drain()
+            if self.warmup_steps is None:
+                taken += self._auto_warmup(n_steps - taken)
+            else:
+                taken += self._run_kernel(n_steps - taken)
+        return taken
+
+    def _run_kernel(self, n_steps: int) -> int:
+        t0 = time.perf_counter()
+        particles, counters, config, work, reductions, detector = self._kernel_args
+        done = vicsek.run_chunk(particles, counters, config, work, reductions, detector, n_steps)
+        self.kernel_seconds += time.perf_counter() - t0
+        self._drain()
+        return int(done)
+
+    # -- warm-up chosen from the state (SimulationParams.warmup_auto) ----------------------
+    def _set_warmup(self, warmup: int) -> None:
+        """Fix the warm-up: recording starts at global step ``warmup``."""
+        self.warmup_steps = int(warmup)
+        self.config = self.config._replace(
+            warmup=int(warmup), total=int(warmup + self.params.steps)
+        )
+        self._bind_kernel_args()
+
+    def probe(self) -> tuple[float, float]:
+        """(mean neighbours within R per particle, polarization) of the current state."""
+        from scipy.spatial import cKDTree
+
+        L = float(self.params.L)
+        p = self.particles
+        tree = cKDTree(np.column_stack([p.x, p.y]), boxsize=L)
+        nbr = 2.0 * len(tree.query_pairs(self.params.R)) / p.x.shape[0]
+        pol = math.hypot(float(p.c.sum()), float(p.s.sum())) / p.x.shape[0]
+        return nbr, pol
+
+    def _auto_warmup(self, budget: int) -> int:
+        """Advance the warm-up toward its next probe; end it when the probes stop drifting."""
+        from cascadesweep.analysis.stationarity import drift
+
+        auto = self.params.warmup_auto
+        assert auto is not None
+        start, every = self.params.warmup, max(1, auto.block // 10)
+        done = self.done_steps
+        if done < start:
+            return self._run_kernel(min(budget, start - done))
+        to_probe = every - (done - start) % every
+        taken = self._run_kernel(min(budget, to_probe))
+        done = self.done_steps
+        if (done - start) % every == 0:
+            self.warmup_probes.append((done, *self.probe()))
+        # the detector censors what is open at recording start against the last warm-up
+        # frame's counts, which the kernel keeps only at the warm-up it was given: copy them
+        if done >= auto.cap:
+            self._set_warmup(auto.cap)
+            self.warmup_reached = False
+        elif (done - start) % auto.block == 0:
+            per_block = auto.block // every
+            probes = np.asarray(self.warmup_probes, np.float64)
+            n_blocks = probes.shape[0] // per_block
+            if n_blocks >= auto.window:
+                blocks = probes[: n_blocks * per_block].reshape(n_blocks, per_block, 3)
+                means = blocks[-auto.window :].mean(axis=1)
+                if not any(drift(means[:, j]).drifts for j in (1, 2)):
+                    self.reductions.prev_counts[:] = self.reductions.counts
+                    self._set_warmup(done)
+                    self.warmup_reached = True
         return taken
 
     def _drain(self) -> None:
@@ -390,6 +458,9 @@ class Simulation:
         out["samples"] = self.polarization_samples()
         out["neighbour_samples"] = self.neighbour_samples()
         out["kernel_seconds"] = np.array(self.kernel_seconds)
+        out["warmup_steps"] = np.array(-1 if self.warmup_steps is None else self.warmup_steps)
+        out["warmup_reached"] = np.array(self.warmup_reached)
+        out["warmup_probes"] = np.asarray(self.warmup_probes, np.float64).reshape(-1, 3)
         out["params_json"] = np.array(json.dumps(self.params.canonical(), sort_keys=True))
         return out
 
@@ -425,6 +496,13 @@ class Simulation:
         nbr = np.full(sim._samples[0].shape, np.nan) if nbr is None else nbr
         sim._neighbours = [np.asarray(nbr, np.float64).reshape(sim._samples[0].shape)]
         sim.kernel_seconds = float(state["kernel_seconds"])
+        if params.warmup_auto is not None:
+            probes = np.asarray(state.get("warmup_probes", np.zeros((0, 3))), np.float64)
+            sim.warmup_probes = [(int(r[0]), float(r[1]), float(r[2])) for r in probes]
+            sim.warmup_reached = bool(state.get("warmup_reached", True))
+            chosen = int(state.get("warmup_steps", -1))
+            if chosen >= 0:
+                sim._set_warmup(chosen)
         return sim
 
     # -- output ---------------------------------------------------------------------------
@@ -453,6 +531,8 @@ class Simulation:
             n_particles=p.n_particles,
             leader_id_final=self.leader_id,
             position_update=str(p.position_update),
+            warmup_steps=self.warmup_steps,
+            warmup_reached=int(self.warmup_reached),
         )
         return build_catalogue(
             thresholds=self.thresholds,

@@ -73,6 +73,26 @@ class Selection(StrEnum):
     FIRST = "first"
 
 
+class WarmupAuto(BaseModel):
+    """A warm-up chosen from the run's own state (``warmup: auto`` in sweep files).
+
+    From step ``SimulationParams.warmup`` on, the run is probed every
+    ``block // 10`` steps (neighbours within R per particle, polarization);
+    the warm-up ends at the first block boundary where the last ``window``
+    block means of both show no drift
+    (:func:`cascadesweep.analysis.stationarity.drift`), and at ``cap`` steps at
+    the latest. Deterministic: the same parameters always stop at the same step
+    (the run's catalogue records it as ``warmup_steps``, with
+    ``warmup_reached``: whether the criterion was met before the cap).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cap: int = Field(default=200_000, ge=1, le=10**9, description="most warm-up steps")
+    block: int = Field(default=5_000, ge=10, le=10**8, description="steps per probe block")
+    window: int = Field(default=5, ge=3, le=100, description="blocks the drift test looks at")
+
+
 class ParameterError(InputError):
     """Invalid simulation parameters; the message names every bad field and value."""
 
@@ -155,6 +175,9 @@ class SimulationParams(BaseModel):
     )
     steps: int = Field(default=100_000, ge=1, le=10**12, description="recorded steps")
     warmup: int = Field(default=5_000, ge=0, le=10**12, description="steps before recording")
+    warmup_auto: WarmupAuto | None = Field(
+        default=None, description="choose the warm-up from the run's stationarity (min: warmup)"
+    )
     thresholds: tuple[float, ...] = Field(default=(), description="absolute thresholds (rad)")
     threshold_factors: tuple[float, ...] = Field(
         default=(2.5,), description="c in phi_th = c pi eta"
@@ -182,6 +205,19 @@ class SimulationParams(BaseModel):
                 problems.append(
                     f"threshold_factors: c={c} gives c*pi*eta={c * math.pi * self.eta:.4g} "
                     f">= pi at eta={self.eta}"
+                )
+        auto = self.warmup_auto
+        if auto is not None:
+            every = self.perturb_every
+            if self.variant.perturbed and (auto.block % every or auto.cap % every):
+                problems.append(
+                    f"warmup_auto: block={auto.block} and cap={auto.cap} must be multiples of "
+                    f"perturb_every={every} (the perturbations keep their schedule)"
+                )
+            if auto.cap < self.warmup + auto.window * auto.block:
+                problems.append(
+                    f"warmup_auto: cap={auto.cap} is below warmup + window * block = "
+                    f"{self.warmup + auto.window * auto.block}: the drift test could never run"
                 )
         if not self.thresholds and not self.threshold_factors:
             problems.append("thresholds: give at least one threshold or threshold factor")
@@ -239,13 +275,16 @@ class SimulationParams(BaseModel):
         """Canonical mapping of everything that changes the result (for run keys).
 
         The parameters (``position_update`` only when not the default
-        ``current``), the catalogue's schema version and the kernels' results
-        version (:data:`cascadesweep.kernels.RESULTS_VERSION`).
+        ``current``, ``warmup_auto`` only when set), the catalogue's schema
+        version and the kernels' results version
+        (:data:`cascadesweep.kernels.RESULTS_VERSION`).
         """
         data = self.model_dump(mode="json")
+        # defaults added after runs were stored are left out, so those runs keep their keys
         if self.position_update is PositionUpdate.CURRENT:
-            # the default is left out, so every run stored before the option keeps its key
             del data["position_update"]
+        if self.warmup_auto is None:
+            del data["warmup_auto"]
         data["schema_version"] = SCHEMA_VERSION
         data["results_version"] = RESULTS_VERSION
         return data

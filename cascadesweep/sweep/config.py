@@ -32,7 +32,9 @@ every problem at once, each with the dotted path of its field
       perturb_every: 250
       perturb_amplitude: null        # null = Delta ~ U[-pi, pi]
       perturbations: 40              # per run: recorded steps = perturbations * perturb_every
-      warmup: 5000
+      warmup: 5000                   # steps, or auto: chosen from the run's own stationarity
+      warmup_auto: null              #   {cap: 200000, block: 5000, window: 5} (params.WarmupAuto;
+                                     #   with a number as warmup, that is the minimum)
       sample_every: 100
       trace_frames: 1000
     analysis:
@@ -101,6 +103,7 @@ from cascadesweep.params import (
     PositionUpdate,
     SimulationParams,
     Variant,
+    WarmupAuto,
     absolute_label,
     factor_label,
 )
@@ -294,9 +297,20 @@ class ModelSettings(_Strict):
     perturb_every: StrictInt = _like("perturb_every")
     perturb_amplitude: StrictFloat | None = _like("perturb_amplitude")
     perturbations: StrictInt = Field(default=40, ge=1, description="leader perturbations per run")
-    warmup: StrictInt = _like("warmup")
+    warmup: StrictInt | Literal["auto"] = Field(
+        default=_SIM["warmup"].default,
+        description="steps before recording, or auto (chosen from the run's stationarity)",
+    )
+    warmup_auto: WarmupAuto | None = _like("warmup_auto")
     sample_every: StrictInt = _like("sample_every")
     trace_frames: StrictInt = _like("trace_frames")
+
+    @field_validator("warmup", mode="after")
+    @classmethod
+    def _warmup(cls, value: int | str) -> int | str:
+        if isinstance(value, int) and not 0 <= value <= 10**12:
+            raise ValueError(f"warmup must be auto or a step count in [0, 10^12], got {value}")
+        return value
 
     @property
     def steps(self) -> int:
@@ -520,7 +534,8 @@ class SweepConfig(_Strict):
             perturb_every=m.perturb_every,
             perturb_amplitude=m.perturb_amplitude,
             steps=m.steps,
-            warmup=m.warmup,
+            warmup=0 if m.warmup == "auto" else m.warmup,
+            warmup_auto=m.warmup_auto or WarmupAuto() if m.warmup == "auto" else m.warmup_auto,
             thresholds=tuple(absolute),
             threshold_factors=tuple(factors),
             seed=seed,

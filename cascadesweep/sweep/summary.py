@@ -76,7 +76,8 @@ def run_summary(key: str, ds: xr.Dataset) -> RunSummary:
     if n_particles is None:
         n_particles = round(float(attrs.get("rho", 1.0)) * int(attrs["L"]) ** 2)
     steps = int(attrs.get("steps", 0))
-    total_steps = steps + int(attrs.get("warmup", 0))
+    # a warm-up chosen from the state (warmup_auto) records the steps it took
+    total_steps = steps + int(attrs.get("warmup_steps", attrs.get("warmup", 0)))
     variant = str(attrs.get("variant", ""))
     period = int(attrs.get("perturb_every", 0))
     perturbed = variant in {v.value for v in Variant} and Variant(variant).perturbed
