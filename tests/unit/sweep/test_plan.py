@@ -17,12 +17,11 @@ from cascadesweep.sweep.plan import cell_id, plan_runs, run_key, summarize_cells
 
 def test_run_key_is_the_hash_of_the_canonical_parameters():
     p = SimulationParams(L=8, eta=0.1, seed=3)
-    # independent recomputation of the documented rule
-    canonical = {
-        **p.model_dump(mode="json"),
-        "schema_version": SCHEMA_VERSION,
-        "results_version": RESULTS_VERSION,
-    }
+    # independent recomputation of the documented rule: fields added after runs were
+    # stored (position_update, warmup_auto) enter only when not their default
+    dumped = p.model_dump(mode="json")
+    assert dumped.pop("position_update") == "current" and dumped.pop("warmup_auto") is None
+    canonical = {**dumped, "schema_version": SCHEMA_VERSION, "results_version": RESULTS_VERSION}
     text = json.dumps(canonical, sort_keys=True, separators=(",", ":"))
     assert run_key(p) == hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -38,6 +37,8 @@ def test_run_key_is_the_hash_of_the_canonical_parameters():
         {"thresholds": (0.5,)},
         {"threshold_factors": (2.8,)},
         {"variant": "fixed_leader"},
+        {"position_update": "new"},
+        {"warmup_auto": {"cap": 10_000}},
         {"leader_weight": 2.0},
         {"perturb_every": 100},
         {"v0": 0.05},
