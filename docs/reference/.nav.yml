@@ -1,0 +1,5 @@
+nav:
+  - cli.md
+  - outputs.md
+  - Python API: api
+append_unmatched: true   # pages added later in this folder come last, alphabetically
