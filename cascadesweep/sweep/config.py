@@ -38,7 +38,7 @@ every problem at once, each with the dotted path of its field
       selection: all                 # all | induced | first (cascadesweep.analysis.selection)
       window: auto                   # frames after a perturbation, or auto (from the data)
     store: data/quickstart.zarr      # relative to this file, or any fsspec URL
-    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; README)
+    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; S3 docs)
     tracking:
       uri: null                      # null: sqlite file next to the store (see below); else
                                      #   sqlite:///FILE, file:///DIR, http(s)://HOST:PORT,

@@ -16,7 +16,7 @@ from typing import Any
 
 MARKER = "<!-- cli-reference -->"
 PAGE = "reference/cli.md"
-WIDTH = 100
+WIDTH = 88
 
 
 def walk_commands(command: Any, path: tuple[str, ...]) -> Iterator[tuple[tuple[str, ...], Any]]:
@@ -43,10 +43,11 @@ def command_help(path: tuple[str, ...]) -> str:
 
     from cascadesweep.cli import app
 
-    result = CliRunner().invoke(app, [*path[1:], "--help"], terminal_width=WIDTH, color=False)
+    env = {"COLUMNS": str(WIDTH), "TERMINAL_WIDTH": str(WIDTH), "NO_COLOR": "1"}
+    result = CliRunner().invoke(app, [*path[1:], "--help"], env=env, color=False)
     if result.exit_code != 0:
         raise RuntimeError(f"{' '.join(path)} --help exited {result.exit_code}: {result.output}")
-    return "\n".join(line.rstrip() for line in result.output.strip("\n").splitlines())
+    return "\n".join(line.rstrip() for line in result.output.splitlines()).strip("\n")
 
 
 def _summary(command: Any) -> str:

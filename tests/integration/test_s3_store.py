@@ -1,7 +1,7 @@
 """The Zarr store on S3 for real: moto's server on 127.0.0.1 (tests/fixtures/s3_helpers.py), s3fs.
 
 Credentials come from the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY),
-the endpoint from the sweep file's ``store_options``, as the README documents.
+the endpoint from the sweep file's ``store_options``, as docs/how-to/s3.md documents.
 Objects are compared with a local reference store computed serially, read
 straight from S3 with s3fs (no cascadesweep code), byte for byte except the
 two timing attributes of each group's zarr.json.

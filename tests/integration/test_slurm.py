@@ -1,6 +1,6 @@
 """Sweeps on a real single-node SLURM (tests/fixtures/slurm_helpers.py) through dask-jobqueue.
 
-The cluster block and the commands come from the README's SLURM section, so the
+The cluster block and the commands come from the SLURM how-to (docs/how-to/slurm.md), so the
 documentation is what runs. Worker jobs are seen in ``squeue``; the store they
 write equals, run for run and byte for byte (timings aside), the store of the
 same sweep on the local cluster.
@@ -24,15 +24,14 @@ from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.slurm, pytest.mark.timeout(600)]
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+SLURM_PAGE = Path(__file__).resolve().parents[2] / "docs" / "how-to" / "slurm.md"
 # Heavier runs (about 0.3-1 s each) so that a cancelled job lands mid-sweep.
 FAULT_MODEL = {"perturbations": 60, "warmup": 500, "trace_frames": 100, "sample_every": 50}
 
 
 def readme_slurm_section() -> tuple[dict, list[str]]:
-    """The cluster block (yaml) and the commands (bash) of the README's SLURM section."""
-    text = README.read_text()
-    section = text.split("### SLURM", 1)[1].split("\n### ", 1)[0].split("\n## ", 1)[0]
+    """The cluster block (yaml) and the commands (bash) of the SLURM how-to page."""
+    section = SLURM_PAGE.read_text()
     blocks = re.findall(r"```(\w+)\n(.*?)```", section, flags=re.S)
     block = next(body for lang, body in blocks if lang == "yaml")
     commands = next(body for lang, body in blocks if lang == "bash")
@@ -89,7 +88,7 @@ def test_readme_sweep_on_slurm_equals_the_local_cluster_store(tmp_path, slurm):
     assert "12/12 runs stored (12 computed now)" in submit_out
     assert "runs: 12/12 complete" in outputs["status"][0]
     logs = list((tmp_path / "slurm" / "slurm-logs").glob("*.err"))
-    assert len(logs) >= 2  # the jobs' output landed where the README says
+    assert len(logs) >= 2  # the jobs' output landed where the how-to says
 
     # the same file on the local cluster: the same runs, the same bytes
     local = _sweep(tmp_path / "local", None)

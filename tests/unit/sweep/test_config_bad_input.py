@@ -4,7 +4,7 @@ Each case is one sweep file (or one command-line override) that must be
 refused by ``cascadesweep validate`` and by ``cascadesweep submit`` before any
 work: no store, no tracking database, no log, nothing else in the folder.
 The harness and its classes are in ``tests/fixtures/bad_input.py``; its
-script prints the counts quoted in the README's "Reliability" section.
+script prints the counts quoted in docs/concepts/reliability.md.
 """
 
 from __future__ import annotations

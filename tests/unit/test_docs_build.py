@@ -1,0 +1,91 @@
+"""The documentation site builds with warnings as errors, and its CLI reference is complete.
+
+``mkdocs build --strict`` (mkdocs.yml: broken internal links, missing anchors, pages missing
+from the navigation and mkdocstrings problems are all warnings, so all fail the build) runs in
+its own process into a temporary folder; the commands of the typer app are listed here
+independently of the hook that writes the reference page.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip(
+    "mkdocs", reason="mkdocs is not installed: pip install -e '.[docs]' (the test extra has it)"
+)
+
+import typer
+
+from cascadesweep.cli import app
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.timeout(180)
+
+
+def _commands(command, path: tuple[str, ...]) -> list[tuple[tuple[str, ...], bool]]:
+    found = [(path, bool(getattr(command, "hidden", False)))]
+    for name, sub in (getattr(command, "commands", None) or {}).items():
+        found += _commands(sub, (*path, name))
+    return found
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    result = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=170,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "WARNING" not in result.stderr, result.stderr
+    return out
+
+
+def test_the_site_builds_strictly_with_every_page(site):
+    for page in ("index.html", "getting-started/index.html", "how-to/slurm/index.html",
+                 "reference/cli/index.html", "reference/api/model/index.html",
+                 "results/index.html", "benchmarks/index.html"):  # fmt: skip
+        assert (site / page).is_file(), page
+    # the results' figures are copied beside the page that links them
+    figures = sorted(p.name for p in (ROOT / "docs" / "figures").glob("*.png"))
+    assert figures and all((site / "figures" / name).is_file() for name in figures)
+
+
+def test_the_cli_reference_lists_every_command_of_the_app(site):
+    html = (site / "reference" / "cli" / "index.html").read_text()
+    commands = _commands(typer.main.get_command(app), ("cascadesweep",))
+    visible = [path for path, hidden in commands if not hidden]
+    assert len(visible) > 10  # the groups' commands are walked, not only the top level
+    for path in visible:
+        assert f'id="{"-".join(path)}"' in html, path
+        assert f"Usage: {' '.join(path)} " in html, path  # its --help, as the terminal shows it
+    for path, hidden in commands:
+        if hidden:  # old names: listed as such, not as commands
+            assert f"<code>{' '.join(path)}</code>" in html and f'id="{"-".join(path)}"' not in html
+
+
+def test_the_api_reference_renders_the_docstrings(site):
+    model = (site / "reference" / "api" / "model" / "index.html").read_text()
+    assert 'id="cascadesweep.model.simulate"' in model
+    assert 'id="cascadesweep.model.make_params"' in model
+    store = (site / "reference" / "api" / "store" / "index.html").read_text()
+    assert 'id="cascadesweep.sweep.store.RunStore.load_catalogue"' in store
+    # Sphinx roles of the docstrings became links or code, never raw ":func:`...`"
+    for page in (site / "reference" / "api").rglob("*.html"):
+        assert not re.search(r":(func|class|mod|meth|attr|data):`", page.read_text()), page
+
+
+def test_the_readme_links_only_to_files_that_exist():
+    text = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
+    local = [link for link in links if "://" not in link]
+    assert local, "the README links to the documentation pages"
+    missing = [link for link in local if not (ROOT / link).exists()]
+    assert not missing, missing
