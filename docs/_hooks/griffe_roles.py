@@ -29,9 +29,16 @@ def _link(match: re.Match[str], module: str) -> str:
     return f'<autoref identifier="{identifier}" optional><code>{shown}</code></autoref>'
 
 
+LITERAL = re.compile(r"(?<=\S)::$", flags=re.M)  # "An example::" before an indented block
+
+
 def convert_roles(text: str, module: str) -> str:
-    """``text`` with every Sphinx role replaced by an optional cross-reference."""
-    return ROLE.sub(lambda m: _link(m, module), text)
+    """``text`` with every Sphinx role replaced by an optional cross-reference.
+
+    A paragraph ending in ``::`` (reST's literal block) ends in ``:``; the indented block
+    after it is a code block in Markdown already.
+    """
+    return LITERAL.sub(":", ROLE.sub(lambda m: _link(m, module), text))
 
 
 class SphinxRoles(griffe.Extension):
