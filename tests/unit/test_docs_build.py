@@ -77,9 +77,13 @@ def test_the_api_reference_renders_the_docstrings(site):
     assert 'id="cascadesweep.model.make_params"' in model
     store = (site / "reference" / "api" / "store" / "index.html").read_text()
     assert 'id="cascadesweep.sweep.store.RunStore.load_catalogue"' in store
-    # Sphinx roles of the docstrings became links or code, never raw ":func:`...`"
+    # the docstrings' reST became Markdown: roles links or code, simple tables tables
     for page in (site / "reference" / "api").rglob("*.html"):
-        assert not re.search(r":(func|class|mod|meth|attr|data):`", page.read_text()), page
+        html = page.read_text()
+        assert not re.search(r":(func|class|mod|meth|attr|data):`", html), page
+        assert "=====" not in html, page
+    io = (site / "reference" / "api" / "io" / "index.html").read_text()
+    assert "<td><code>idtrackerai</code></td>" in io  # the formats table of cascadesweep.io
 
 
 def test_the_readme_links_only_to_files_that_exist():

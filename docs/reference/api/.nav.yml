@@ -1,5 +1,6 @@
 nav:
   - model.md
+  - recording.md
   - catalogue.md
   - analysis.md
   - store.md
