@@ -12,6 +12,7 @@ import os
 import re
 import subprocess
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,26 @@ from cascadesweep.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.timeout(180)
+# HTML and inline-SVG elements; any other tag in a page is prose the browser would swallow
+# (`<store>` outside code is an unknown element, `<s>(t)` starts a strikethrough)
+HTML_TAGS = set(
+    "a abbr article aside audio b blockquote body br button canvas caption cite code col "
+    "colgroup data dd del details dfn dialog div dl dt em fieldset figcaption figure footer form "
+    "h1 h2 h3 h4 h5 h6 head header hgroup hr html i iframe img input ins kbd label legend li "
+    "link main mark menu meta meter nav noscript object ol optgroup option output p picture pre "
+    "progress q samp script search section select slot small source span strong style sub "
+    "summary sup table tbody td template textarea tfoot th thead time title tr track u ul var "
+    "video wbr svg path g circle rect line polyline polygon ellipse defs use symbol".split()
+)
+
+
+class _Tags(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.tags: set[str] = set()
+
+    def handle_starttag(self, tag: str, attrs: object) -> None:
+        self.tags.add(tag)
 
 
 def _commands(command, path: tuple[str, ...]) -> list[tuple[tuple[str, ...], bool]]:
@@ -56,6 +77,10 @@ def test_the_site_builds_strictly_with_every_page(site):
     # the results' figures are copied beside the page that links them
     figures = sorted(p.name for p in (ROOT / "docs" / "figures").glob("*.png"))
     assert figures and all((site / "figures" / name).is_file() for name in figures)
+    for page in site.rglob("*.html"):
+        parser = _Tags()
+        parser.feed(page.read_text())
+        assert parser.tags <= HTML_TAGS, (page, parser.tags - HTML_TAGS)
 
 
 def test_the_cli_reference_lists_every_command_of_the_app(site):
