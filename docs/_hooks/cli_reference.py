@@ -16,7 +16,7 @@ from typing import Any
 
 MARKER = "<!-- cli-reference -->"
 PAGE = "reference/cli.md"
-WIDTH = 88
+WIDTH = 100
 
 
 def walk_commands(command: Any, path: tuple[str, ...]) -> Iterator[tuple[tuple[str, ...], Any]]:
