@@ -118,3 +118,12 @@ def test_the_readme_links_only_to_files_that_exist():
     assert local, "the README links to the documentation pages"
     missing = [link for link in local if not (ROOT / link).exists()]
     assert not missing, missing
+
+
+def test_getting_started_gives_the_readme_s_two_commands():
+    def commands(path: Path) -> list[str]:
+        return re.findall(r"```bash\n(python3 -m venv .venv .*?)\n```", path.read_text())
+
+    readme = commands(ROOT / "README.md")
+    assert len(readme) == 2, readme  # the main job and the test command
+    assert commands(ROOT / "docs" / "getting-started.md") == readme
