@@ -1,5 +1,6 @@
 nav:
   - model.md
+  - model-definition.md
   - scaling-analysis.md
   - aggregation-jobs.md
   - sweep-service.md
