@@ -77,7 +77,7 @@ def block_statistics(ds: xr.Dataset, n_blocks: int = DEFAULT_BLOCKS) -> dict[str
     edges = np.linspace(0, frames, n_blocks + 1).round().astype(np.int64)
     early = max(1, round(EARLY_FRACTION * period)) if period > 0 else 0
 
-    def per_block(frame: np.ndarray, values: np.ndarray) -> list[float]:
+    def per_block(frame: np.ndarray, values: np.ndarray) -> list[float | None]:
         b = np.searchsorted(edges, frame, side="right") - 1
         out: list[float | None] = []
         for k in range(n_blocks):
