@@ -165,7 +165,8 @@ def sweep_export(
     """Write the complete runs of a sweep's store into one zip (to move or commit results)."""
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import plan_runs
-    from cascadesweep.sweep.portable import ExportError, export_runs
+    from cascadesweep.sweep.archive import ExportError
+    from cascadesweep.sweep.portable import export_runs
     from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(file, scale)
@@ -173,8 +174,11 @@ def sweep_export(
     if not store.exists():
         raise ExportError(f"export: the sweep's store {cfg.store} does not exist (submit first)")
     summaries = store.summaries()
-    keys = [s.key for s in plan_runs(cfg, summaries) if s.key in summaries]
-    report = export_runs(store, keys, out, sweep=cfg.name, traces=traces, overwrite=overwrite)
+    specs = {s.key: s.params for s in plan_runs(cfg, summaries) if s.key in summaries}
+    keys = list(specs)
+    report = export_runs(
+        store, keys, out, sweep=cfg.name, traces=traces, overwrite=overwrite, params=specs
+    )
     typer.echo(
         f"exported {report.runs} runs of sweep {cfg.name} to {report.path} "
         f"({report.bytes / 1e6:.1f} MB{'' if traces else ', without activity traces'})"
@@ -186,19 +190,96 @@ def sweep_import(
     archive: str = typer.Argument(..., help="A zip written by `cascadesweep export`."),
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    store: str | None = typer.Option(
+        None, "--store", help="Import into this store instead of the sweep file's."
+    ),
+    verify_physics: bool = typer.Option(
+        False,
+        "--verify-physics",
+        help="Re-simulate the cheapest run of each (L, eta) group and compare it bit for bit; "
+        "a run that differs is refused.",
+    ),
+    verify_fraction: float | None = typer.Option(
+        None,
+        "--verify-fraction",
+        help="With --verify-physics: also re-simulate this fraction (0-1] of the runs.",
+    ),
 ) -> None:
-    """Verify an export and merge its runs into the sweep's store (missing ones only)."""
+    """Check an export run by run and merge the runs that pass into the sweep's store."""
+    from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.portable import import_runs
+    from cascadesweep.sweep.portable import VerifyPlan, import_runs
     from cascadesweep.sweep.store import RunStore
 
+    if verify_fraction is not None and not 0 < verify_fraction <= 1:
+        raise ExportError(f"--verify-fraction: {verify_fraction} is not in (0, 1]")
+    if verify_fraction is not None and not verify_physics:
+        raise ExportError(f"--verify-fraction {verify_fraction} needs --verify-physics")
     cfg = load_sweep(file, scale)
-    report = import_runs(archive, RunStore(cfg.store, cfg.store_options))
+    target = cfg.store if store is None else load_sweep_store(store)
+    verify = VerifyPlan(fraction=verify_fraction) if verify_physics else None
+    report = import_runs(
+        archive, RunStore(target, cfg.store_options if store is None else None), cfg=cfg,
+        verify=verify, echo=lambda m: typer.echo(m, err=True),
+    )  # fmt: skip
     note = f" (exported from sweep {report.sweep})" if report.sweep != cfg.name else ""
     typer.echo(
-        f"imported {len(report.added)} runs into {cfg.store}, {len(report.kept)} already "
+        f"imported {len(report.added)} runs into {target}, {len(report.kept)} already "
         f"there kept{note}; `cascadesweep submit {file}` computes what is still missing"
     )
+    for line in provenance_lines(report):
+        typer.echo(line)
+    if report.refused:
+        lines = [f"run {k} refused: {why}" for k, why in sorted(report.refused.items())]
+        raise ExportError(
+            f"import: {archive}: {len(report.refused)} run(s) refused, not written "
+            "(the others were imported):\n"
+            + "\n".join(lines[:20])
+            + (f"\n... and {len(lines) - 20} more" if len(lines) > 20 else "")
+        )
+
+
+def load_sweep_store(store: str) -> str:
+    """``--store``: a local folder (absolute) or a URL; a clear error for what it cannot be."""
+    from pathlib import Path
+
+    from cascadesweep.sweep.archive import ExportError
+    from cascadesweep.sweep.config import is_url
+
+    if is_url(store):
+        return store
+    path = Path(store).expanduser().absolute()
+    if path.exists() and not path.is_dir():
+        raise ExportError(f"--store: {store} exists and is not a folder")
+    return str(path)
+
+
+def provenance_lines(report: object) -> list[str]:
+    """What the import knows about where its runs come from (for the CLI)."""
+    from collections import Counter
+
+    from cascadesweep.sweep.portable import ImportReport
+
+    assert isinstance(report, ImportReport)
+    added = set(report.added)
+    sources = Counter(v for k, v in report.provenance.items() if k in added)
+    out = []
+    if added and not report.has_records:
+        out.append(
+            "provenance unknown: this export has no provenance records (written by an older "
+            f"cascadesweep); {sources['sweep file']} of the {len(added)} runs imported have the "
+            "sweep file's parameters for their key"
+        )
+    elif sources["unknown"]:
+        out.append(f"provenance: {sources['unknown']} runs imported without known parameters")
+    if report.verified:
+        out.append(f"re-simulated bit for bit: {len(report.verified)} runs identical")
+    if added:
+        out.append(
+            "digests prove the bytes arrived intact, not that the runs are what their keys "
+            "name; `--verify-physics` re-simulates a sample (docs/import_export.md)"
+        )
+    return out
 
 
 @app.command("sync", cls=Command)

@@ -17,11 +17,23 @@ so ``zarr.open_group(zarr.storage.ZipStore(path, mode="r"))`` and
 traces (``activity``, the bulk of small runs) are left out; such a run's
 marker lists only the files kept and says ``trimmed: ["activity"]``.
 
-Import checks everything before it writes anything: the manifest, the
-versions (runs computed by another schema or results version are never
-merged), every entry's SHA-256 against the manifest and against its run's
-marker. Then each run not yet in the store is written through the store's
-atomic path; a run already present under its key is kept (same key, same run).
+The manifest also holds a provenance record per run (``provenance``: run
+key, the package version that computed it, schema and results versions, the
+parameters; :func:`~cascadesweep.sweep.reproduce.provenance_record`).
+Exports of older versions have none: their runs import with provenance
+"unknown" (or "sweep file", when the sweep file's parameters give the key).
+
+Import treats the zip as hostile (:mod:`cascadesweep.sweep.archive`): every
+member name and size is checked before anything is read, and a zip with any
+member no export writes is refused whole. Then each run is checked on its
+own: its members streamed under the sizes its marker declares, every SHA-256
+against the manifest and the marker, its marker and Zarr metadata against the
+store's models (:mod:`cascadesweep.sweep.run_meta`), its data opened and
+its summary recomputed; with ``verify`` a sample is re-simulated and compared
+bit for bit (:mod:`cascadesweep.sweep.reproduce`). A run that fails is refused
+by name and the others import; each accepted run is written through the
+store's atomic path, so nothing is half-written; a run already present under
+its key is kept (same key, same run). See ``docs/import_export.md``.
 """
 
 from __future__ import annotations
@@ -32,34 +44,40 @@ import os
 import time
 import uuid
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from cascadesweep import __version__
-from cascadesweep.errors import InputError, StoreError
+from cascadesweep.errors import StoreError
 from cascadesweep.kernels import RESULTS_VERSION
-from cascadesweep.params import SCHEMA_VERSION
+from cascadesweep.params import SCHEMA_VERSION, SimulationParams
+from cascadesweep.sweep.archive import (
+    EXPORT_ATTR,
+    EXPORT_FORMAT,
+    ExportArchive,
+    ExportError,
+    ImportLimits,
+    MemberRefused,
+    open_export,
+)
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.reproduce import (
+    choose_sample,
+    provenance_record,
+    resimulate_problems,
+    run_params,
+)
+from cascadesweep.sweep.run_meta import catalogue_problems, group_problems, marker_problems
 from cascadesweep.sweep.store import COMPLETE, MARKER_ATTR, RUNS, RunStore
 
-__all__ = [
-    "EXPORT_ATTR",
-    "ExportError",
-    "ExportReport",
-    "ImportReport",
-    "export_runs",
-    "import_runs",
-]
+__all__ = ["ExportReport", "ImportReport", "VerifyPlan", "export_runs", "import_runs"]
 
-EXPORT_ATTR = "cascadesweep_export"
-EXPORT_FORMAT = 1
 TRACE_VARIABLES = ("activity",)
 _GROUP = {"zarr_format": 3, "node_type": "group", "attributes": {}}
-
-
-class ExportError(InputError):
-    """An export or import cannot be made as asked (the message says why, nothing written)."""
+#: The most bytes of a marker an import reads.
+MAX_MARKER_BYTES = 16 * 2**20
 
 
 @dataclass
@@ -74,11 +92,28 @@ class ExportReport:
 
 @dataclass
 class ImportReport:
-    """What :func:`import_runs` did."""
+    """What :func:`import_runs` did.
+
+    ``refused``: run key -> why (not written); ``provenance``: run key -> where its
+    parameters are known from (``record``, ``sweep file``, ``unknown``); ``verified``:
+    the runs re-simulated bit for bit.
+    """
 
     sweep: str
     added: list[str] = field(default_factory=list)
     kept: list[str] = field(default_factory=list)
+    refused: dict[str, str] = field(default_factory=dict)
+    provenance: dict[str, str] = field(default_factory=dict)
+    verified: list[str] = field(default_factory=list)
+    has_records: bool = False
+
+
+@dataclass(frozen=True)
+class VerifyPlan:
+    """Which imported runs to re-simulate: the cheapest of each group, plus ``fraction``."""
+
+    fraction: float | None = None
+    seed: int = 0
 
 
 def _json(obj: Any) -> bytes:
@@ -93,6 +128,7 @@ def export_runs(
     sweep: str,
     traces: bool = True,
     overwrite: bool = False,
+    params: Mapping[str, SimulationParams] | None = None,
 ) -> ExportReport:
     """Write the given complete runs of ``store`` into one Zarr zip store at ``out``.
 
@@ -110,6 +146,8 @@ def export_runs(
         Keep the activity traces (``False``: leave them out).
     overwrite
         Replace an existing ``out``.
+    params
+        Run key -> its parameters, recorded in the run's provenance record.
 
     Raises
     ------
@@ -134,9 +172,11 @@ def export_runs(
         f"{RUNS}/zarr.json": _json(_GROUP),
         f"{COMPLETE}/zarr.json": _json(_GROUP),
     }
+    records: dict[str, Any] = {}
     for key in keys:
         files = store.group_files(key)
         marker = dict(store.read_marker(key) or {})
+        records[key] = provenance_record(key, (params or {}).get(key), marker)
         if not traces:
             drop = {rel for rel in files if rel.split("/", 1)[0] in TRACE_VARIABLES}
             files = {rel: data for rel, data in files.items() if rel not in drop}
@@ -155,6 +195,7 @@ def export_runs(
         "results_version": RESULTS_VERSION,
         "runs": keys,
         "traces": traces,
+        "provenance": records,
         "sha256": {name: hashlib.sha256(data).hexdigest() for name, data in entries.items()},
     }
     root = {"zarr_format": 3, "node_type": "group", "attributes": {EXPORT_ATTR: manifest}}
@@ -173,94 +214,164 @@ def export_runs(
     return ExportReport(path=out, runs=len(keys), bytes=out.stat().st_size, traces=traces)
 
 
-def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
-    if not path.exists():
-        raise ExportError(f"import: {path} does not exist")
-    if path.is_dir() or not zipfile.is_zipfile(path):
-        raise ExportError(f"import: {path} is not a zip file (expected a cascadesweep export)")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            entries = {name: zf.read(name) for name in zf.namelist() if not name.endswith("/")}
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ExportError(f"import: {path} is a corrupt zip file ({exc})") from None
-    try:
-        manifest = json.loads(entries.pop("zarr.json"))["attributes"][EXPORT_ATTR]
-        if not isinstance(manifest, dict) or manifest.get("format") != EXPORT_FORMAT:
-            raise TypeError
-    except (KeyError, TypeError, ValueError):
-        raise ExportError(
-            f"import: {path} is not a cascadesweep export (its zarr.json has no "
-            f"'{EXPORT_ATTR}' manifest of format {EXPORT_FORMAT})"
-        ) from None
-    return manifest, entries
+def import_runs(
+    path: str | Path,
+    store: RunStore,
+    *,
+    cfg: SweepConfig | None = None,
+    verify: VerifyPlan | None = None,
+    limits: ImportLimits | None = None,
+    echo: Callable[[str], None] | None = None,
+) -> ImportReport:
+    """Check an export run by run and merge the runs that pass into ``store`` by run key.
 
-
-def import_runs(path: str | Path, store: RunStore) -> ImportReport:
-    """Verify an export and merge its runs into ``store`` by run key.
+    Parameters
+    ----------
+    path
+        The zip (hostile until checked; see the module docstring).
+    store
+        The store to merge into (only complete runs are written, atomically).
+    cfg
+        The sweep the runs are imported into: runs of an export without provenance
+        records get their parameters from it when its plan gives their key.
+    verify
+        Re-simulate a sample of the runs and refuse those that differ.
+    limits
+        Caps on sizes (:class:`~cascadesweep.sweep.archive.ImportLimits`).
+    echo
+        Where progress lines go.
 
     Raises
     ------
     ExportError
-        The file is missing, not a zip, not an export, of another schema or
-        results version, or an entry does not match its digest (the run is
-        named); nothing is written then.
+        The file is missing, not a zip, not an export, holds a member no export
+        writes, of another schema or results version: nothing is written then.
+        A run that fails its checks does not raise: it is in ``report.refused``.
     """
+    say = echo or (lambda _m: None)
     path = Path(path)
-    manifest, entries = _read_export(path)
-    versions = (manifest.get("schema_version"), manifest.get("results_version"))
-    if versions != (SCHEMA_VERSION, RESULTS_VERSION):
-        raise ExportError(
-            f"import: {path} holds runs of schema {versions[0]}, results version {versions[1]}; "
-            f"this cascadesweep computes schema {SCHEMA_VERSION}, results version "
-            f"{RESULTS_VERSION}: runs of another version are never merged"
-        )
-    digests = manifest.get("sha256", {})
-    for name in sorted(set(entries) | set(digests)):
-        if name not in entries or name not in digests:
+    with open_export(path, limits) as archive:
+        manifest = archive.manifest
+        versions = (manifest.get("schema_version"), manifest.get("results_version"))
+        if versions != (SCHEMA_VERSION, RESULTS_VERSION):
             raise ExportError(
-                f"import: {path}: {_run_of(name)} is incomplete ({name} "
-                f"{'missing from the zip' if name not in entries else 'not in its manifest'})"
+                f"import: {path} holds runs of schema {versions[0]}, results version "
+                f"{versions[1]}; this cascadesweep computes schema {SCHEMA_VERSION}, results "
+                f"version {RESULTS_VERSION}: runs of another version are never merged"
             )
-        if hashlib.sha256(entries[name]).hexdigest() != digests[name]:
-            raise ExportError(
-                f"import: {path}: {_run_of(name)} does not match its digest ({name} changed); "
-                "nothing was imported"
-            )
-    runs: dict[str, tuple[dict[str, bytes], dict[str, Any]]] = {}
-    for key in manifest.get("runs", []):
-        prefix = f"{RUNS}/{key}/"
-        files = {
-            name[len(prefix) :]: data for name, data in entries.items() if name.startswith(prefix)
-        }
-        try:
-            marker = json.loads(entries[f"{COMPLETE}/{key}/zarr.json"])["attributes"][MARKER_ATTR]
-        except (KeyError, ValueError, TypeError):
-            raise ExportError(f"import: {path}: run {key} has no readable marker") from None
-        listed = marker.get("files", {})
-        if set(listed) != set(files) or any(
-            hashlib.sha256(data).hexdigest() != listed[rel]["sha256"] for rel, data in files.items()
-        ):
-            raise ExportError(
-                f"import: {path}: run {key} does not match its marker's digests; nothing was "
-                "imported"
-            )
-        runs[key] = (files, marker)
-    report = ImportReport(sweep=str(manifest.get("sweep", "")))
-    present = store.complete_keys() if store.exists() else set()
-    for key, (files, marker) in sorted(runs.items()):
-        if key in present:
-            report.kept.append(key)
-            continue
-        try:
-            store.put_run(key, files, marker)
-        except StoreError as exc:
-            raise ExportError(f"import: {exc}") from None
-        report.added.append(key)
+        records = manifest.get("provenance")
+        report = ImportReport(sweep=str(manifest.get("sweep", "")), has_records=records is not None)
+        present = store.complete_keys() if store.exists() else set()
+        markers: dict[str, dict[str, Any]] = {}
+        params: dict[str, SimulationParams | None] = {}
+        for key in manifest["runs"]:
+            if key in present:
+                report.kept.append(key)
+                continue
+            try:
+                marker = _read_marker(archive, key)
+                record = None if records is None else records.get(key)
+                if records is not None and record is None:
+                    raise MemberRefused("the export has provenance records but none for this run")
+                params[key], report.provenance[key] = run_params(
+                    key, record, marker["summary"], cfg
+                )
+            except (MemberRefused, ValueError) as exc:
+                report.refused[key] = str(exc)
+                continue
+            markers[key] = marker
+        sample = _sample(markers, params, verify, say)
+        for key in sorted(markers):
+            try:
+                files = _read_run(archive, key, markers[key])
+                p = params[key]
+                if key in sample and p is not None:
+                    problems = resimulate_problems(key, p, files, markers[key])
+                    if problems:
+                        raise MemberRefused("; ".join(problems))
+                    report.verified.append(key)
+            except MemberRefused as exc:
+                report.refused[key] = str(exc)
+                continue
+            try:
+                store.put_run(key, files, markers[key])
+            except StoreError as exc:
+                raise ExportError(f"import: {exc}") from None
+            report.added.append(key)
     return report
 
 
-def _run_of(name: str) -> str:
-    parts = name.split("/")
-    if len(parts) >= 2 and parts[0] in (RUNS, COMPLETE) and parts[1] != "zarr.json":
-        return f"run {parts[1]}"
-    return f"entry {name}"
+def _sample(
+    markers: Mapping[str, Mapping[str, Any]],
+    params: Mapping[str, SimulationParams | None],
+    verify: VerifyPlan | None,
+    say: Callable[[str], None],
+) -> set[str]:
+    if verify is None or not markers:
+        return set()
+    known = {k: m["summary"] for k, m in markers.items() if params.get(k) is not None}
+    sample = choose_sample(known, verify.fraction, verify.seed)
+    cost = sum(float(known[k]["particle_updates"]) for k in sample)
+    say(
+        f"re-simulating {len(sample)} of {len(markers)} runs to compare them bit for bit "
+        f"({cost:.3g} particle updates)"
+    )
+    if len(known) < len(markers):
+        say(
+            f"{len(markers) - len(known)} runs cannot be re-simulated: their parameters are "
+            "unknown (no provenance record, and the sweep file does not give their key)"
+        )
+    return set(sample)
+
+
+def _read_marker(archive: ExportArchive, key: str) -> dict[str, Any]:
+    name = f"{COMPLETE}/{key}/zarr.json"
+    info = archive.members.get(name)
+    if info is None:
+        raise MemberRefused("it has no marker (complete/<key>/zarr.json) in the zip")
+    if info.file_size > MAX_MARKER_BYTES:
+        raise MemberRefused(f"its marker declares {info.file_size} bytes (cap {MAX_MARKER_BYTES})")
+    try:
+        marker = json.loads(archive.read(name))["attributes"][MARKER_ATTR]
+    except (KeyError, TypeError, ValueError, RecursionError):
+        raise MemberRefused("its marker is not readable JSON with a completion record") from None
+    problems = marker_problems(key, marker)
+    if problems:
+        raise MemberRefused("its marker is invalid: " + "; ".join(problems[:8]))
+    return dict(marker)
+
+
+def _read_run(archive: ExportArchive, key: str, marker: Mapping[str, Any]) -> dict[str, bytes]:
+    """The run's files, each streamed under the size its marker lists, digests checked."""
+    members = archive.run_members(key)
+    listed = marker["files"]
+    missing, extra = sorted(set(listed) - set(members)), sorted(set(members) - set(listed))
+    if missing or extra:
+        raise MemberRefused(
+            "its files are not those its marker lists"
+            + (f" (missing: {', '.join(missing[:5])})" if missing else "")
+            + (f" (not listed: {', '.join(extra[:5])})" if extra else "")
+        )
+    total = sum(int(e["size"]) for e in listed.values())
+    if total > archive.limits.run_bytes:
+        raise MemberRefused(f"its files declare {total} bytes (cap {archive.limits.run_bytes})")
+    problems = group_problems(
+        {rel: (e["size"] if not rel.endswith("zarr.json") else b"") for rel, e in listed.items()}
+        | {
+            rel: archive.read(f"{RUNS}/{key}/{rel}", int(listed[rel]["size"]))
+            for rel in listed
+            if rel.endswith("zarr.json")
+        }
+    )
+    if problems:
+        raise MemberRefused("its Zarr metadata is invalid: " + "; ".join(problems[:8]))
+    files = {}
+    for rel, entry in sorted(listed.items()):
+        data = archive.read(f"{RUNS}/{key}/{rel}", int(entry["size"]))
+        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            raise MemberRefused(f"it does not match its digest ({rel} changed)")
+        files[rel] = data
+    problems = catalogue_problems(key, files, marker)
+    if problems:
+        raise MemberRefused("; ".join(problems))
+    return files
