@@ -163,9 +163,9 @@ def sweep_export(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Write the complete runs of a sweep's store into one zip (to move or commit results)."""
+    from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import plan_runs
-    from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.portable import export_runs
     from cascadesweep.sweep.store import RunStore
 

@@ -36,10 +36,10 @@ from cascadesweep.sweep.run_meta import KEY_PATTERN
 
 __all__ = [
     "EXPORT_ATTR",
+    "MEMBER_RE",
     "ExportArchive",
     "ExportError",
     "ImportLimits",
-    "MEMBER_RE",
     "MemberRefused",
     "open_export",
 ]
@@ -155,7 +155,7 @@ class ExportArchive:
         return {n[len(prefix) :]: i for n, i in self.members.items() if n.startswith(prefix)}
 
     def read(self, name: str, size: int | None = None) -> bytes:
-        """A member's bytes, streamed: at most ``size`` (or its declared size) bytes, digest checked.
+        """A member's bytes, streamed: at most ``size`` (default: as declared), digest checked.
 
         Raises
         ------
