@@ -94,7 +94,9 @@ def sweep_submit(
 def sweep_status(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
-    verify: bool = typer.Option(False, "--verify", help="Also check every run's checksums."),
+    verify: bool = typer.Option(
+        False, "--verify", help="Also check every run's checksums and the statistics cache."
+    ),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
     force: bool = FORCE,
@@ -148,7 +150,19 @@ def sweep_status(
             if not store.verify_run(k, summary=True)
         )
         typer.echo(f"checksums: {len(bad)} corrupted" + (": " + name_some(bad) if bad else ""))
-        if bad:
+        from cascadesweep.sweep.stats_cache import StatsCache
+
+        stale = StatsCache(store).check() if store.exists() else []
+        typer.echo(
+            f"statistics cache: {len(stale)} entries do not match their digests"
+            + (
+                f" (runs {name_some(sorted({k for k, _ in stale}))}; the next aggregate "
+                "recomputes them)"
+                if stale
+                else ""
+            )
+        )
+        if bad or stale:
             raise typer.Exit(1)
 
 

@@ -16,6 +16,7 @@ from cascadesweep.io._dataset import (
     align_by_frame,
     make_trajectories,
 )
+from cascadesweep.io._npy import check_npz
 
 _NUMBER = re.compile(r"(\d+)")
 
@@ -64,6 +65,7 @@ def load_trex(path: str | Path | Sequence[str | Path], *, fps: float | None = No
     frames, xys, names, periods = [], [], [], []
     for f in files:
         try:
+            check_npz(f)
             with np.load(f, allow_pickle=False) as z:
                 keys = set(z.files)
                 need = {"X", "Y"}

@@ -66,18 +66,29 @@ def run_stats_task(
 
 
 def prune_cache(store: Any, complete: set[str], say: Callable[[str], None]) -> int:
-    """Delete the cached statistics of runs not in ``complete`` and of other versions.
+    """Delete the cached statistics of runs not in ``complete``, of other versions, and
+    those whose digest does not match (they are recomputed, and it says so).
 
     ``complete`` is the store's complete run keys, as the caller read them
     (:meth:`~cascadesweep.sweep.stats_cache.StatsCache.prune`); says how many
     entries went, if any.
     """
+    from cascadesweep.messages import name_some
     from cascadesweep.sweep.stats_cache import StatsCache
 
-    pruned = StatsCache(store).prune(complete)
+    cache = StatsCache(store)
+    pruned = cache.prune(complete)
     if pruned:
         say(f"deleted {pruned} cached statistics of runs no longer complete or of other versions")
-    return pruned
+    bad = cache.check(complete)
+    if bad:
+        cache.drop(bad)
+        say(
+            f"{len(bad)} cached statistics do not match their digests (edited, torn or written "
+            f"by an older version): deleted and recomputed from the runs "
+            f"({name_some(sorted({k for k, _ in bad}))})"
+        )
+    return pruned + len(bad)
 
 
 def _compact(stats: dict[str, RunStats]) -> dict[str, RunStats]:

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from cascadesweep.errors import StoreError
+
 __all__ = [
     "VOLATILE_ATTRS",
     "consolidated_group_meta",
@@ -24,6 +26,8 @@ __all__ = [
     "fsync_dir",
     "fsync_tree",
     "json_scalar",
+    "resolve_inside",
+    "safe_relative",
 ]
 
 #: Attributes that differ between two computations of the same run (timings, host, version).
@@ -116,3 +120,36 @@ def fsync_dir(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def safe_relative(rel: str) -> bool:
+    """True for a normalised relative ``/`` path: no ``..``, ``.`` or empty segment, no drive."""
+    parts = rel.split("/")
+    return (
+        bool(rel)
+        and "\\" not in rel
+        and "\0" not in rel
+        and ":" not in parts[0]
+        and all(p not in ("", ".", "..") for p in parts)
+    )
+
+
+def resolve_inside(path: Path | str, *bases: Path) -> Path:
+    """``path`` with symlinks resolved, checked to lie inside one of ``bases`` (also resolved).
+
+    A symlink at ``path`` itself must point inside too, so no write, rename or delete
+    through a link in the store reaches outside it.
+
+    Raises
+    ------
+    StoreError
+        When it resolves elsewhere (the message names both).
+    """
+    path = Path(path)
+    full = Path(os.path.realpath(path))
+    roots = [Path(os.path.realpath(b)) for b in bases]
+    if not any(full == r or r in full.parents for r in roots):
+        raise StoreError(
+            f"refusing to touch {path}: it resolves to {full}, outside {', '.join(map(str, roots))}"
+        )
+    return path

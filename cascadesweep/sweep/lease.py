@@ -13,18 +13,21 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import socket
 import time
 import uuid
 from pathlib import Path
 
-__all__ = ["LEASE_TTL_S", "Lease", "claim_lease", "lease_is_stale"]
+__all__ = ["LEASE_TTL_S", "Lease", "claim_lease", "clean_trash", "lease_is_stale"]
 
 #: A lease not renewed for this long is stale (its holder is presumed dead).
 LEASE_TTL_S = 600.0
 
 #: An unreadable lease younger than this is a holder still writing it, not a dead one.
 UNREADABLE_GRACE_S = 30.0
+#: Files a lease leaves in the trash folder while it is taken (stray after a crash or a full disk).
+STRAY_FILES = ("lease-new-", "lease-")
 
 
 class Lease:
@@ -145,3 +148,27 @@ def claim_lease(folder: Path, key: str, ttl_s: float, trash: Path) -> Lease | No
         with contextlib.suppress(OSError):
             aside.unlink()
     return None
+
+
+def clean_trash(folder: Path, older_than_s: float) -> int:
+    """Delete a store's temporaries in ``folder``: folders older than ``older_than_s``, and
+    the lease files a taker left (``lease-new-*``, ``lease-*``) older than a few seconds.
+
+    A lease file lives there for the milliseconds it takes to link or rename it, so one
+    older than :data:`UNREADABLE_GRACE_S` is stray (a crash or a full disk). Returns the
+    number of entries removed.
+    """
+    if not folder.is_dir():
+        return 0
+    now = time.time()
+    n = 0
+    for entry in os.scandir(folder):
+        with contextlib.suppress(OSError):  # removed meanwhile
+            age = now - entry.stat(follow_symlinks=False).st_mtime
+            if entry.is_dir(follow_symlinks=False) and age > older_than_s:
+                shutil.rmtree(entry.path, ignore_errors=True)
+                n += 1
+            elif entry.name.startswith(STRAY_FILES) and age > UNREADABLE_GRACE_S:
+                os.unlink(entry.path)
+                n += 1
+    return n

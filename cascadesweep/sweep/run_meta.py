@@ -36,12 +36,14 @@ __all__ = [
     "array_meta_problems",
     "group_problems",
     "is_run_key",
+    "is_store_key",
     "marker_problems",
 ]
 
 #: A run key: the first 24 hex digits of a SHA-256 (:func:`cascadesweep.sweep.plan.run_key`).
 KEY_PATTERN = re.compile(r"[0-9a-f]{24}")
 _SHA256 = re.compile(r"[0-9a-f]{64}")
+_STORE_KEY = re.compile(r"[A-Za-z0-9_-]{1,128}")
 #: The most bytes one array of a run may expand to when it is opened.
 MAX_ARRAY_BYTES = 8 * 2**30
 #: Beyond this many bytes, an array must be backed by at least 1/MAX_EXPANSION of them.
@@ -61,6 +63,15 @@ Scalar = Int | Finite | Annotated[str, Field(strict=True, max_length=10_000)] | 
 def is_run_key(value: object) -> bool:
     """True when ``value`` is a string in the run-key format (24 lowercase hex digits)."""
     return isinstance(value, str) and KEY_PATTERN.fullmatch(value) is not None
+
+
+def is_store_key(value: object) -> bool:
+    """True when ``value`` can name a run's folder: one path segment of letters, digits, _ -.
+
+    The store accepts any such key (tests and tools name runs freely); an import only
+    accepts :func:`is_run_key` keys.
+    """
+    return isinstance(value, str) and _STORE_KEY.fullmatch(value) is not None
 
 
 class _Summary(BaseModel):
@@ -129,9 +140,12 @@ def _errors(exc: ValidationError, where: str) -> list[str]:
     return out
 
 
-def marker_problems(key: str, marker: Any) -> list[str]:
-    """Every problem of a run's marker (format 2): types, ranges, its key, its summary digest."""
-    if not is_run_key(key):
+def marker_problems(key: str, marker: Any, *, run_key: bool = True) -> list[str]:
+    """Every problem of a run's marker (format 2): types, ranges, its key, its summary digest.
+
+    ``run_key``: the key must be in the run-key format (else any :func:`is_store_key`).
+    """
+    if not (is_run_key(key) if run_key else is_store_key(key)):
         return [f"run key {key!r} is not a run key (24 lowercase hex digits)"]
     try:
         checked = _Marker.model_validate(marker)

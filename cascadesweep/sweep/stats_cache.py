@@ -17,6 +17,14 @@ touched (the cache can be deleted at any time). Every node is a Zarr group,
 so the store stays a valid Zarr hierarchy. :meth:`StatsCache.prune` (run by
 ``aggregate`` and ``report``) deletes the entries of runs no longer complete
 and of other statistics versions.
+
+Each entry also carries ``sha256``, the digest of its own identity and
+statistics (canonical JSON). :meth:`StatsCache.read` ignores an entry whose
+digest does not match (an edited power sum, a torn write) so the statistics
+are recomputed from the run; :meth:`StatsCache.check` lists such entries,
+which ``aggregate`` and ``report`` delete and say so, and ``status --verify``
+reports. The digest catches an edit or a torn write, not a forger who
+recomputes it: the run's own digests and re-simulation cover that.
 """
 
 from __future__ import annotations
@@ -35,7 +43,7 @@ import fsspec
 from cascadesweep.analysis.run_stats import HIST_POINTS, Q_GRID, STATS_VERSION, TOP, RunStats
 from cascadesweep.sweep.store import RunStore
 
-__all__ = ["STATS", "STATS_ATTR", "StatsCache", "entry_name"]
+__all__ = ["STATS", "STATS_ATTR", "StatsCache", "entry_digest", "entry_name"]
 
 STATS = "stats"
 STATS_ATTR = "cascadesweep_stats"
@@ -80,7 +88,7 @@ class StatsCache:
         except (OSError, ValueError, KeyError, TypeError):
             return None
         want = _identity(key, rule, selection, window, content)
-        if ident != want:
+        if ident != want or entry.get("sha256") != entry_digest(entry):
             return None
         try:
             stats = RunStats.from_dict(entry["stats"])
@@ -94,7 +102,9 @@ class StatsCache:
         """Write (or replace) the entry of ``stats``; returns its path."""
         key = stats.key
         ident = _identity(key, stats.rule, stats.selection, stats.window, content)
-        doc = {**_GROUP, "attributes": {STATS_ATTR: {"identity": ident, "stats": stats.to_dict()}}}
+        entry: dict[str, Any] = {"identity": ident, "stats": stats.to_dict()}
+        entry["sha256"] = entry_digest(entry)
+        doc = {**_GROUP, "attributes": {STATS_ATTR: entry}}
         target = self.path(key, stats.rule, stats.selection, stats.window)
         for parts in ((), (key,)):  # the groups above the entry
             meta = self._path(*parts, "zarr.json")
@@ -123,6 +133,35 @@ class StatsCache:
             if gone:
                 self._remove(self._path(key))
         return n
+
+    def check(self, keys: set[str] | frozenset[str] | None = None) -> list[tuple[str, str]]:
+        """(run key, entry name) of every entry of this version whose digest does not match.
+
+        ``keys``: only these runs' entries (default: all). An entry that is not readable
+        JSON, or has no digest (an older version wrote it), counts as not matching.
+        """
+        bad = []
+        version = f"v{STATS_VERSION}-"
+        for key in self.store._children(STATS):
+            if keys is not None and key not in keys:
+                continue
+            for name in self.store._children(STATS, key):
+                if not name.startswith(version):
+                    continue
+                try:
+                    doc = json.loads(self._read(self._path(key, name, "zarr.json")))
+                    entry = doc["attributes"][STATS_ATTR]
+                    ok = entry.get("sha256") == entry_digest(entry)
+                except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
+                    ok = False
+                if not ok:
+                    bad.append((key, name))
+        return bad
+
+    def drop(self, entries: list[tuple[str, str]]) -> None:
+        """Delete the given (run key, entry name) entries (recomputed when next needed)."""
+        for key, name in entries:
+            self._remove(self._path(key, name))
 
     def _remove(self, path: str) -> None:
         if self.store.local:
@@ -164,3 +203,12 @@ def _identity(
         "content_sha256": content,
         "layout": _LAYOUT,
     }
+
+
+def entry_digest(entry: dict[str, Any]) -> str:
+    """SHA-256 of an entry's identity and statistics (canonical JSON), kept beside them."""
+    text = json.dumps(
+        {"identity": entry["identity"], "stats": entry["stats"]},
+        sort_keys=True, separators=(",", ":"), allow_nan=True,
+    )  # fmt: skip
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -70,8 +70,11 @@ from cascadesweep.sweep.files import (
     fsync_dir,
     fsync_tree,
     json_scalar,
+    resolve_inside,
+    safe_relative,
 )
-from cascadesweep.sweep.lease import LEASE_TTL_S, Lease, claim_lease, lease_is_stale
+from cascadesweep.sweep.lease import LEASE_TTL_S, Lease, claim_lease, clean_trash, lease_is_stale
+from cascadesweep.sweep.run_meta import is_store_key, marker_problems
 from cascadesweep.sweep.summary import TIMING_FIELDS, RunSummary, run_summary, summary_digest
 
 MARKER_ATTR = "cascadesweep_complete"
@@ -271,8 +274,9 @@ class RunStore:
         summary = marker.get("summary")
         if not isinstance(summary, dict):
             return None
-        # Format 1 (schema-1 stores) had no summary digest; its runs stay readable.
-        if marker.get("format", 1) >= 2 and marker.get("summary_sha256") != summary_digest(summary):
+        # Format 1 (schema-1 stores) had no summary digest; its runs stay readable. Format 2:
+        # the types and ranges of run_meta (a poisoned marker makes its run invisible).
+        if marker.get("format", 1) >= 2 and marker_problems(key, marker, run_key=False):
             return None
         files = marker.get("files")
         if not isinstance(files, dict):
@@ -419,6 +423,8 @@ class RunStore:
             When the files do not match the marker, or the store cannot be written.
         """
         listed = marker.get("files", {})
+        if not is_store_key(key) or not all(safe_relative(rel) for rel in files):
+            raise StoreError(f"run {key!r}: not a run key, or a file name that leaves its group")
         if (
             marker.get("key") != key
             or set(listed) != set(files)
@@ -444,7 +450,7 @@ class RunStore:
                 for rel, data in files.items():
                     path = tmp / rel
                     path.parent.mkdir(parents=True, exist_ok=True)
-                    path.write_bytes(data)
+                    resolve_inside(path, tmp).write_bytes(data)
                 return self._commit_local(key, tmp, meta)
             finally:
                 if tmp.exists():
@@ -476,7 +482,7 @@ class RunStore:
         marked rather than replaced, and whichever marker lands first stands.
         """
         tmp_marker = self.writes_dir / f"marker-{key}-{uuid.uuid4().hex}"
-        dest = self.root / RUNS / key
+        dest = resolve_inside(self.root / RUNS / key, self.root / RUNS)
         marker = meta["attributes"][MARKER_ATTR]
         digests = {rel: entry["sha256"] for rel, entry in marker["files"].items()}
         try:
@@ -502,7 +508,7 @@ class RunStore:
             tmp_marker.mkdir()
             (tmp_marker / "zarr.json").write_text(json.dumps(meta, indent=1))
             fsync_tree(tmp_marker)
-            marker_dir = self.root / COMPLETE / key
+            marker_dir = resolve_inside(self.root / COMPLETE / key, self.root / COMPLETE)
             for _ in range(_COMMIT_ATTEMPTS):
                 done = self.read_marker(key)
                 if done is not None:
@@ -533,6 +539,7 @@ class RunStore:
     def _move_aside(self, path: Path, reason: str) -> None:
         """Rename a local node into the store's writes folder (atomic), then delete it."""
         trash = self.writes_dir / f"{reason}-{path.name}-{uuid.uuid4().hex}"
+        resolve_inside(path, self.root, self.work_dir)
         with contextlib.suppress(FileNotFoundError):
             os.rename(path, trash)
             if trash.is_dir():
@@ -553,9 +560,11 @@ class RunStore:
 
     def _delete(self, key: str, reason: str) -> None:
         """Remove a run's marker, then its group; locally each is renamed aside first."""
+        if not is_store_key(key):
+            raise StoreError(f"refusing to delete run {key!r}: not a run key")
         if self.local:
             for part in (COMPLETE, RUNS):
-                src = self.root / part / key
+                src = resolve_inside(self.root / part / key, self.root / part)
                 trash = self.writes_dir / f"{reason}-{part}-{key}-{uuid.uuid4().hex}"
                 with contextlib.suppress(FileNotFoundError):
                     os.rename(src, trash)
@@ -666,16 +675,8 @@ class RunStore:
         """
         if not self.local:
             return 0
-        now = time.time()
-        n = 0
         legacy = self.root / TMP  # an older version's temporaries, inside the store
-        for folder in (self.writes_dir, legacy):
-            if not folder.is_dir():
-                continue
-            for entry in os.scandir(folder):
-                if entry.is_dir() and now - entry.stat().st_mtime > older_than_s:
-                    shutil.rmtree(entry.path, ignore_errors=True)
-                    n += 1
+        n = sum(clean_trash(folder, older_than_s) for folder in (self.writes_dir, legacy))
         for folder in (self.leases_dir, self.root / ".leases"):
             if folder.is_dir():
                 for lease in folder.iterdir():
