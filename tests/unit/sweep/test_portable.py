@@ -120,7 +120,7 @@ def test_import_adds_only_the_missing_runs(computed, tmp_path):
     assert "imported 0 runs" in _cli("import", str(out), str(target)).output
 
 
-def test_a_tampered_chunk_is_refused_with_the_run_named_and_nothing_written(computed, tmp_path):
+def test_a_tampered_chunk_refuses_its_run_by_name_and_the_others_import(computed, tmp_path):
     out = tmp_path / "runs.zip"
     assert _cli("export", str(computed), "--out", str(out)).exit_code == 0
     bad = tmp_path / "bad.zip"
@@ -134,8 +134,12 @@ def test_a_tampered_chunk_is_refused_with_the_run_named_and_nothing_written(comp
     target = _sweep(tmp_path, "tampered")
     res = _cli("import", str(bad), str(target))
     assert res.exit_code == 2
-    assert f"run {victim.split('/')[1]} does not match its digest" in res.output
-    assert not Path(load_sweep(target).store).exists()
+    key = victim.split("/")[1]
+    assert f"run {key} refused: {victim} does not match its digest" in res.output
+    assert "imported 3 runs" in res.output
+    store = RunStore(load_sweep(target).store)
+    assert key not in store.complete_keys() and len(store.complete_keys()) == 3
+    assert not (Path(store.url) / "runs" / key).exists()
 
 
 def test_no_traces_export_is_smaller_and_imports_without_activity(computed, tmp_path):
