@@ -315,7 +315,7 @@ def catalogue_problems(
 
     from cascadesweep.catalogue import upgrade_catalogue
     from cascadesweep.sweep.files import content_digest
-    from cascadesweep.sweep.summary import TIMING_FIELDS, run_summary
+    from cascadesweep.sweep.summary import run_summary, same_summary
 
     mem = MemoryStore({rel: cpu.Buffer.from_bytes(data) for rel, data in files.items()})
     try:
@@ -325,13 +325,14 @@ def catalogue_problems(
     except Exception as exc:  # hostile bytes past the header checks: say what broke
         text = " ".join(str(exc).split())[:300]
         return [f"its data cannot be read as a catalogue ({type(exc).__name__}: {text})"]
-    stored = dict(marker["summary"])
-    for name in TIMING_FIELDS:
-        fresh.pop(name, None)
-        stored.pop(name, None)
     problems = []
-    differ = sorted(k for k in set(fresh) | set(stored) if fresh.get(k) != stored.get(k))
-    if differ:
+    if not same_summary(fresh, marker["summary"]):
+        stored = marker["summary"]
+        differ = sorted(
+            k
+            for k in set(fresh) | set(stored)
+            if k != "kernel_seconds" and fresh.get(k) != stored.get(k)
+        )
         problems.append(f"its marker's summary disagrees with its data in {differ}")
     if not marker.get("trimmed") and content_digest(files) != marker.get("content_sha256"):
         problems.append("its content_sha256 does not match its files")

@@ -153,7 +153,7 @@ def _edit_array(name: str, **changes: Any) -> Any:
 def _bad_provenance(m: dict[str, bytes], folder: Path) -> None:
     key = keys_of(m)[0]
     manifest = manifest_of(m)
-    manifest["provenance"][key]["params"]["eta"] = 0.5
+    manifest["provenance"][key]["params"]["seed"] += 100  # valid, but another run's
     seal(m, manifest)
 
 
@@ -331,14 +331,16 @@ def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -
     prefix = f"runs/{forged_key}/"
     files = {n[len(prefix) :]: d for n, d in members.items() if n.startswith(prefix)}
     source.put_run(forged_key, files, marker_of(members, forged_key))
-    ds = source.open_run(forged_key)
-    ds["size"] = ds["size"].copy(data=ds["size"].values * 7)  # attributes kept
-    forged = RunStore(tmp_path / "forged.zarr")
-    marker = forged.write_run(forged_key, ds)
-    for name in [n for n in members if n.startswith(prefix)]:
-        del members[name]
-    members.update({prefix + rel: d for rel, d in forged.group_files(forged_key).items()})
-    set_marker(members, forged_key, marker)
+    import zarr
+
+    size = zarr.open_array(Path(source.url) / "runs" / forged_key / "size", mode="r+")
+    size[:] = size[:] * 7  # the chunk rewritten in place, the metadata untouched
+    folder = Path(source.url) / "runs" / forged_key
+    for path in folder.rglob("*"):
+        if path.is_file():
+            members[prefix + path.relative_to(folder).as_posix()] = path.read_bytes()
+    assert members[prefix + "size/c/0"] != files["size/c/0"]
+    reseal_run(members, forged_key)
     seal(members)
 
     def build(folder: Path, *extra: str) -> Invocation:
