@@ -183,6 +183,12 @@ IMPORT_CASES = [
     ),
     _case("wrong dtype", _edit_array("size", data_type="object"), "refused", "data_type"),
     _case("forged provenance record", _bad_provenance, "refused", "hash to run key"),
+    _case(
+        "summary that is not its data's",
+        _edit_summary(n_avalanches=[1]),
+        "refused",
+        "disagrees with its data in ['n_avalanches']",
+    ),
 ]
 
 
@@ -200,7 +206,7 @@ def test_a_hostile_zip_is_refused_clearly_and_touches_nothing_outside_the_store(
 
 def test_the_harness_counts_every_zip_and_all_are_clear(tmp_path: Path) -> None:
     counts, wrote, notes = tally(IMPORT_CASES, tmp_path)
-    assert counts["clear"] == len(IMPORT_CASES) >= 16, notes
+    assert counts["clear"] == len(IMPORT_CASES) >= 17, notes
     assert wrote == 0, notes
 
 
@@ -340,6 +346,11 @@ def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -
         if path.is_file():
             members[prefix + path.relative_to(folder).as_posix()] = path.read_bytes()
     assert members[prefix + "size/c/0"] != files["size/c/0"]
+    from cascadesweep.sweep.summary import run_summary
+
+    marker = marker_of(members, forged_key)  # the forger recomputes the summary too
+    marker["summary"] = {**run_summary(forged_key, source._open(forged_key)), "kernel_seconds": 1.0}
+    set_marker(members, forged_key, marker)
     reseal_run(members, forged_key)
     seal(members)
 
