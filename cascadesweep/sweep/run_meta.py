@@ -249,7 +249,14 @@ def array_meta_problems(name: str, meta: Any, chunks: Mapping[str, int]) -> list
     if math.prod(chunk) * itemsize > MAX_ARRAY_BYTES:
         problems.append(f"{where}: chunk_shape {chunk} is too large")
     grid = [-(-n // c) for n, c in zip(shape, chunk, strict=True)]
+    # uncompressed fixed-size chunks: each file holds exactly one chunk's bytes
+    exact = [c.name for c in arr.codecs] == ["bytes"] and arr.data_type != "string"
     for rel in chunks:
+        if exact and chunks[rel] != math.prod(chunk) * itemsize:
+            problems.append(
+                f"{name}/{rel}: {chunks[rel]} bytes, but an uncompressed chunk of {chunk} "
+                f"{arr.data_type} holds {math.prod(chunk) * itemsize}"
+            )
         parts = rel.split("/")
         if parts[0] != "c" or len(parts) != len(shape) + 1:
             problems.append(f"{name}/{rel}: not a chunk of a {len(shape)}-d array")
