@@ -383,3 +383,22 @@ def test_verify_fraction_needs_verify_physics_and_a_share(tmp_path: Path) -> Non
         ["import", "x.zip", "sweep.yaml", "--verify-fraction", "0.5"], tmp_path
     )
     assert code == 2 and "needs --verify-physics" in output
+
+
+def test_store_option_imports_into_another_store(tmp_path: Path) -> None:
+    from bad_input import invoke
+
+    from cascadesweep.sweep.store import RunStore
+
+    write_sweep(tmp_path)
+    code, output, _ = invoke(
+        ["import", str(base_export()), "sweep.yaml", "--store", "elsewhere.zarr"], tmp_path
+    )
+    assert code == 0, output
+    assert len(RunStore(tmp_path / "elsewhere.zarr").complete_keys()) == 2
+    assert not (tmp_path / "store.zarr").exists()
+    (tmp_path / "afile").write_text("x")
+    code, output, _ = invoke(
+        ["import", str(base_export()), "sweep.yaml", "--store", "afile"], tmp_path
+    )
+    assert code == 2 and "--store: afile exists and is not a folder" in output
