@@ -24,6 +24,7 @@ every problem at once, each with the dotted path of its field
       max_seeds: 1000                # per (L, eta) when target_avalanches is set
     model:                           # defaults: cascadesweep.params.SimulationParams
       variant: perturbed_leader
+      position_update: current      # current: r += v0 e(t) (Eq. 1) | new: r += v0 e(t+1)
       rho: 1.0
       R: 1.0
       v0: 0.03
@@ -31,14 +32,16 @@ every problem at once, each with the dotted path of its field
       perturb_every: 250
       perturb_amplitude: null        # null = Delta ~ U[-pi, pi]
       perturbations: 40              # per run: recorded steps = perturbations * perturb_every
-      warmup: 5000
+      warmup: 5000                   # steps, or auto: chosen from the run's own stationarity
+      warmup_auto: null              #   {cap: 200000, block: 5000, window: 5} (params.WarmupAuto;
+                                     #   with a number as warmup, that is the minimum)
       sample_every: 100
       trace_frames: 1000
     analysis:
       selection: all                 # all | induced | first (cascadesweep.analysis.selection)
       window: auto                   # frames after a perturbation, or auto (from the data)
     store: data/quickstart.zarr      # relative to this file, or any fsspec URL
-    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; README)
+    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; S3 docs)
     tracking:
       uri: null                      # null: sqlite file next to the store (see below); else
                                      #   sqlite:///FILE, file:///DIR, http(s)://HOST:PORT,
@@ -98,8 +101,10 @@ from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, local_path
 from cascadesweep.params import (
+    PositionUpdate,
     SimulationParams,
     Variant,
+    WarmupAuto,
     absolute_label,
     factor_label,
 )
@@ -111,6 +116,7 @@ from cascadesweep.sweep.document import (
     read_sweep_text,
     read_yaml,
 )
+from cascadesweep.sweep.grid_checks import check_grid_points, check_run_count
 from cascadesweep.sweep.overrides import apply_overrides, name_overrides, parse_override
 from cascadesweep.sweep.settings import (
     ClusterKind,
@@ -286,6 +292,7 @@ class ModelSettings(_Strict):
     """
 
     variant: Variant = _like("variant")
+    position_update: PositionUpdate = _like("position_update")
     rho: StrictFloat = _like("rho")
     R: StrictFloat = _like("R")
     v0: StrictFloat = _like("v0")
@@ -293,9 +300,20 @@ class ModelSettings(_Strict):
     perturb_every: StrictInt = _like("perturb_every")
     perturb_amplitude: StrictFloat | None = _like("perturb_amplitude")
     perturbations: StrictInt = Field(default=40, ge=1, description="leader perturbations per run")
-    warmup: StrictInt = _like("warmup")
+    warmup: StrictInt | Literal["auto"] = Field(
+        default=_SIM["warmup"].default,
+        description="steps before recording, or auto (chosen from the run's stationarity)",
+    )
+    warmup_auto: WarmupAuto | None = _like("warmup_auto")
     sample_every: StrictInt = _like("sample_every")
     trace_frames: StrictInt = _like("trace_frames")
+
+    @field_validator("warmup", mode="after")
+    @classmethod
+    def _warmup(cls, value: int | str) -> int | str:
+        if isinstance(value, int) and not 0 <= value <= 10**12:
+            raise ValueError(f"warmup must be auto or a step count in [0, 10^12], got {value}")
+        return value
 
     @property
     def steps(self) -> int:
@@ -519,11 +537,13 @@ class SweepConfig(_Strict):
             R=m.R,
             v0=m.v0,
             variant=Variant(variant) if variant is not None else self.variants[0],
+            position_update=m.position_update,
             leader_weight=m.leader_weight,
             perturb_every=m.perturb_every,
             perturb_amplitude=m.perturb_amplitude,
             steps=m.steps,
-            warmup=m.warmup,
+            warmup=0 if m.warmup == "auto" else m.warmup,
+            warmup_auto=m.warmup_auto or WarmupAuto() if m.warmup == "auto" else m.warmup_auto,
             thresholds=tuple(absolute),
             threshold_factors=tuple(factors),
             seed=seed,
@@ -590,11 +610,11 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
     except ValidationError as exc:
         problems.extend(format_errors(exc, model=SweepConfig))
     if cfg is not None:
-        too_many = None if force else _check_run_count(cfg)
+        too_many = None if force else check_run_count(cfg)
         if too_many:
             problems.append(too_many)
         else:
-            problems.extend(_check_grid_points(cfg))
+            problems.extend(check_grid_points(cfg))
     if problems:
         raise SweepConfigError(
             f"invalid sweep file{where} ({len(problems)} problem{'s' * (len(problems) > 1)}):\n  "
@@ -604,41 +624,6 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
     cfg._source_path = source
     cfg._force = force
     return cfg
-
-
-def _check_run_count(cfg: SweepConfig) -> str | None:
-    """The problem of a grid that plans more than ``max_runs`` runs (O(1): no expansion)."""
-    n = cfg.planned_runs_bound
-    if n <= cfg.max_runs:
-        return None
-    g = cfg.grid
-    seeds = g.seeds if isinstance(g.seeds, int) else len(g.seeds)
-    parts = [f"{len(cfg.variants)} variants"] if cfg.multi_variant else []
-    parts += [f"{len(g.L)} L", f"{len(g.eta)} eta", f"{seeds} seeds"]
-    return (
-        f"grid: {n} runs planned ({' x '.join(parts)}) exceeds max_runs={cfg.max_runs}; "
-        "raise max_runs in the file or pass --force if that many runs are meant"
-    )
-
-
-def _check_grid_points(cfg: SweepConfig) -> list[str]:
-    """Validate every (L, eta) as SimulationParams; report each distinct problem once."""
-    problems: list[str] = []
-    seen: set[str] = set()
-    for i, L in enumerate(cfg.grid.L):
-        for j, eta in enumerate(cfg.grid.eta):
-            try:
-                cfg.simulation_params(L, eta, 0)
-            except ValidationError as exc:
-                for line in format_errors(exc):
-                    field, _, msg = line.partition(": ")
-                    if field == "sweep":
-                        field = "parameters"
-                    text = f"grid (L={L} at grid.L.{i}, eta={eta} at grid.eta.{j}): {field}: {msg}"
-                    if text not in seen:
-                        seen.add(text)
-                        problems.append(text)
-    return problems
 
 
 def parse_sweep(
