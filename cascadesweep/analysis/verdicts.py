@@ -91,7 +91,7 @@ QUALITY_CODES = frozenset(
 )
 
 RULE_TEXT = (
-    "Each cell has four fits (moments: D, τ_s, z, τ_t; <s>(t): m; the size and the duration "
+    "Each cell has four fits (moments: D, τ_s, z, τ_t; `<s>(t)`: m; the size and the duration "
     "collapse), each with one status: `ok` (made, no problem worse than a warning), `poor` "
     "(made from enough data, but the scaling form fits them badly: only goodness-of-fit "
     "problems such as `poor_collapse`, `sigma_curved`; read the number as an effective "

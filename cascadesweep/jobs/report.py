@@ -368,7 +368,7 @@ def _fss_section(
         )
     lines += [
         "",
-        "`fits`: the status of the moments / <s>(t) / size collapse / duration collapse. "
+        "`fits`: the status of the moments / `<s>(t)` / size collapse / duration collapse. "
         + RULE_TEXT,
         "",
         "Against the paper (perturbed leader); |Δ|/σ uses the total errors (ours: statistical",
