@@ -8,7 +8,7 @@ import csv
 import pytest
 
 from cascadesweep.analysis.finite_size import analyse_cell
-from cascadesweep.analysis.problems import Problem, ProblemCode, Severity
+from cascadesweep.analysis.problems import SEVERITY, Problem, ProblemCode, Severity
 from cascadesweep.analysis.synthetic import truncated_power_law
 from cascadesweep.analysis.verdicts import (
     FITS,
@@ -28,7 +28,7 @@ def _p(code: ProblemCode, source: str = "") -> Problem:
     return Problem.of(code, f"message of {code}", source=source)
 
 
-@pytest.mark.parametrize("code", sorted(ProblemCode))
+@pytest.mark.parametrize("code", sorted(SEVERITY))  # every code a fit can report
 def test_every_code_has_one_meaning(code):
     status = fit_status([_p(code)], made=True)
     problem = _p(code)
