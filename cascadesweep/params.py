@@ -58,6 +58,7 @@ class Selection(StrEnum):
     ALL = "all"
     INDUCED = "induced"
     FIRST = "first"
+    RESPONSE = "response"  # the whole response to one perturbation (inside its window) as one event
 
 
 class ParameterError(InputError):

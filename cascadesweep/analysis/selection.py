@@ -1,4 +1,4 @@
-"""Which avalanches count: ``all``, ``induced`` by a leader perturbation, or the ``first``.
+"""Which avalanches count: ``all``, ``induced``, the ``first``, or one ``response`` per perturbation.
 
 The kernel records every avalanche with ``since_perturbation``, the frames
 between the last leader perturbation and the avalanche's first frame. In a
@@ -13,7 +13,11 @@ perturbed leader. Three selections:
     ``0 <= since_perturbation < W``;
 ``first``
     per perturbation, the first avalanche that starts within the window
-    (at most one per perturbation and threshold).
+    (at most one per perturbation and threshold);
+``response``
+    per perturbation, every avalanche that starts within the window, as one
+    event (:func:`cascadesweep.analysis.definitions.merge_responses`: sizes
+    added, duration from the first start to the last end).
 
 The window rule (``window="auto"``)
 -----------------------------------
@@ -222,7 +226,7 @@ def selected_count(
     sel = parse_selection(selection)
     if sel is Selection.ALL:
         return int(total)
-    hist = all_starts if sel is Selection.INDUCED else first_starts
+    hist = all_starts if sel is Selection.INDUCED else first_starts  # first, response
     return int(np.asarray(hist)[:window].sum())
 
 
@@ -390,7 +394,7 @@ def select(
         (one run, or runs concatenated by
         :func:`cascadesweep.catalogue.concat_catalogues`).
     selection
-        ``all``, ``induced`` or ``first`` (module docstring).
+        ``all``, ``induced``, ``first`` or ``response`` (module docstring).
     window
         W in frames for every cell, or ``None`` / ``"auto"`` for the automatic
         window of each cell (cells: the coordinates ``by``).
@@ -457,10 +461,22 @@ def select(
     if sel is Selection.FIRST:
         keep = _first_per_perturbation(ds, keep, seg)
     out = ds.isel(avalanche=np.flatnonzero(keep))
+    if sel is Selection.RESPONSE:
+        out = _responses(out, seg.per_avalanche(np.arange(seg.starts.size))[keep])
     out.attrs = dict(ds.attrs)
     out.attrs["selection"] = sel.value
     out.attrs["selection_windows"] = json.dumps(described, sort_keys=True, default=float)
     return out
+
+
+def _responses(ds: xr.Dataset, segment: np.ndarray) -> xr.Dataset:
+    """One event per (segment: run, rule; perturbation) of the induced avalanches ``ds``."""
+    from cascadesweep.analysis.definitions import merge_responses
+
+    start = np.asarray(ds["start"].values, np.int64)
+    perturbation = start - np.asarray(ds["since_perturbation"].values, np.int64)
+    _, group = np.unique(np.stack([segment, perturbation]), axis=1, return_inverse=True)
+    return merge_responses(ds, np.asarray(group).reshape(-1))
 
 
 def _first_per_perturbation(ds: xr.Dataset, keep: np.ndarray, seg: _Segments) -> np.ndarray:
