@@ -1,4 +1,4 @@
-"""What counts as one avalanche: ``min_active`` k, ``merge_gap`` g, one ``response`` per perturbation.
+"""What counts as one avalanche: ``min_active`` k, ``merge_gap`` g, a ``response`` per perturbation.
 
 The kernel records avalanches under one definition (DESIGN.md, "Avalanches"):
 a frame is *active* when at least one follower turns by more than the
@@ -279,8 +279,9 @@ def redefine_avalanches(
         have = act.shape[1] if act.ndim == 2 else 0
         raise DefinitionError(
             f"min_active: {d.min_active} needs the per-frame activity of the whole recording, "
-            f"but run {key} keeps {have} of its {n_frames if n_frames is not None else '?'} frames "
-            "(model.trace_frames); rerun with trace_frames >= the recorded steps, or use min_active 1"
+            f"but run {key} keeps {have} of its {n_frames if n_frames is not None else '?'} "
+            "frames (model.trace_frames); rerun with trace_frames >= the recorded steps, or use "
+            "min_active 1"
         )
     labels = [str(x) for x in np.asarray(ds["threshold_rule"].values)]
     values = np.asarray(ds["threshold_value"].values, np.float64)
@@ -315,7 +316,9 @@ def _rebuild(
         out[name] = xr.Variable(("avalanche",), cat[name], attrs=dict(ds[name].attrs))
     out = out.assign_coords(
         threshold=xr.Variable(
-            ("avalanche",), np.repeat([p[1] for p in parts], n_each), attrs=dict(ds["threshold"].attrs)
+            ("avalanche",),
+            np.repeat([p[1] for p in parts], n_each),
+            attrs=dict(ds["threshold"].attrs),
         ),
         rule=xr.Variable(
             ("avalanche",), np.repeat(np.array([p[0] for p in parts], dtype=object), n_each),

@@ -1,4 +1,4 @@
-"""Which avalanches count: ``all``, ``induced``, the ``first``, or one ``response`` per perturbation.
+"""Which avalanches count: ``all``, ``induced``, the ``first``, or a ``response`` per perturbation.
 
 The kernel records every avalanche with ``since_perturbation``, the frames
 between the last leader perturbation and the avalanche's first frame. In a

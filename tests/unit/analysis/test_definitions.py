@@ -19,7 +19,7 @@ from cascadesweep.kernels.avalanches import RECORD_COLUMNS, RECORD_FIELDS
 
 
 def reference(counts, k=1, g=0, period=None):
-    """Frame by frame, as one would write it by hand: a list of (size, duration, start, since, init)."""
+    """Frame by frame, by hand: a list of (size, duration, start, since, initiators)."""
     out = []
     n = len(counts)
     cur = None  # [start, size, last_active, initiators]
