@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.collapse import CollapseResult, collapse_counts, collapse_points
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.finite_size import CellAnalysis, analyse_cell_with
 from cascadesweep.analysis.moments import DEFAULT_Q, MomentScalingResult, fit_moment_sums
 from cascadesweep.analysis.problems import Problem, ProblemCode
@@ -340,6 +341,7 @@ def aggregate_stats(
     n_boot: int = 200,
     collapse_boot: int = 50,
     seed: int = 0,
+    definition: AvalancheDefinition | None = None,
 ) -> list[CellAnalysis]:
     """Analyse every (eta, rule) from the runs' compact statistics.
 
@@ -356,8 +358,11 @@ def aggregate_stats(
         The selection and the window records of :func:`selection_windows`.
     n_boot, collapse_boot, seed
         See :func:`~cascadesweep.analysis.finite_size.analyse_cell`.
+    definition
+        The avalanche definition the statistics were computed under (labels the cells).
     """
     sel = parse_selection(selection)
+    d = definition or AvalancheDefinition()
     cells = []
     for eta in np.asarray(eta_values, np.float64):
         for label in rules:
@@ -387,6 +392,7 @@ def aggregate_stats(
                 )
             cell.variant = variant or ""
             cell.selection = sel.value
+            cell.definition = d
             cell.windows = [
                 dict(w) for w in windows if w.get("eta") == float(eta) and w.get("rule") == label
             ]

@@ -72,6 +72,7 @@ __all__ = [
     "merge_bursts",
     "merge_responses",
     "redefine_avalanches",
+    "trace_problem",
 ]
 
 _FIELDS = ("size", "duration", "start", "since_perturbation", "n_initiators")
@@ -128,6 +129,18 @@ class AvalancheDefinition:
 def make_definition(min_active: Any = 1, merge_gap: Any = 0) -> AvalancheDefinition:
     """An :class:`AvalancheDefinition` from user values; every bad one named in one error."""
     return AvalancheDefinition(min_active=min_active, merge_gap=merge_gap)
+
+
+def trace_problem(min_active: int, trace_frames: int, steps: int) -> str | None:
+    """Why a sweep's runs cannot give ``min_active`` (their trace is short), or None."""
+    if min_active < 2 or trace_frames >= steps:
+        return None
+    return (
+        f"analysis.min_active: {min_active} needs the per-frame activity of the whole "
+        f"recording, but model.trace_frames={trace_frames} keeps fewer than the {steps} "
+        "recorded steps (perturbations * perturb_every): set trace_frames to at least that, "
+        "or use min_active 1"
+    )
 
 
 def _empty_records() -> dict[str, np.ndarray]:

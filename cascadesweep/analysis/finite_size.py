@@ -30,6 +30,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.collapse import CollapseResult, collapse_ccdfs
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.distributions import bootstrap_weights
 from cascadesweep.analysis.moments import MomentScalingResult, fit_moment_scaling
 from cascadesweep.analysis.problems import (
@@ -105,14 +106,18 @@ class CellAnalysis:
     selection: str = Selection.ALL.value
     #: per L: the selection window and the estimated spontaneous fraction (induced, first)
     windows: list[dict[str, Any]] = field(default_factory=list)
+    #: what counts as one avalanche (:mod:`cascadesweep.analysis.definitions`)
+    definition: AvalancheDefinition = field(default_factory=AvalancheDefinition)
 
     @property
     def key(self) -> str:
         """The MLflow key of the cell's child run.
 
-        ``[variant=<v>,]eta=<eta>,rule=<rule>,selection=<selection>``.
+        ``[variant=<v>,]eta=<eta>,rule=<rule>,selection=<selection>[,min_active=<k>,
+        merge_gap=<g>]`` (the definition only when it is not the kernel's k = 1, g = 0).
         """
         base = f"eta={self.eta:g},rule={self.rule},selection={self.selection}"
+        base += self.definition.key_suffix()
         return f"variant={self.variant},{base}" if self.variant else base
 
     def row(self) -> dict[str, Any]:
@@ -122,6 +127,8 @@ class CellAnalysis:
             "eta": self.eta,
             "rule": self.rule,
             "selection": self.selection,
+            "min_active": self.definition.min_active,
+            "merge_gap": self.definition.merge_gap,
             "threshold_rad": self.threshold,
             "L_values": " ".join(f"{x:g}" for x in self.L),
             "n_runs": self.n_runs,

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from cascadesweep.analysis.definitions import AvalancheDefinition, redefine_avalanches
 from cascadesweep.analysis.distributions import as_samples, run_sums
 from cascadesweep.analysis.moments import DEFAULT_Q
 from cascadesweep.analysis.selection import Selection, parse_selection, select
@@ -93,6 +94,8 @@ class RunStats:
         The run and the rule.
     selection, window
         The selection and its window (frames; None for ``all``).
+    min_active, merge_gap
+        The avalanche definition (:mod:`cascadesweep.analysis.definitions`).
     n
         Avalanches selected.
     size, duration
@@ -118,6 +121,8 @@ class RunStats:
     t_ssum: np.ndarray | None = None
     t_s2sum: np.ndarray | None = None
     version: int = STATS_VERSION
+    min_active: int = 1
+    merge_gap: int = 0
 
     def compact(self) -> RunStats:
         """The statistics the client combines: sizes independent of the avalanches."""
@@ -188,6 +193,7 @@ def compute_run_stats(
     rules: list[str] | tuple[str, ...],
     selection: Selection | str = Selection.ALL,
     windows: dict[str, int | None] | None = None,
+    definition: AvalancheDefinition | None = None,
 ) -> list[RunStats]:
     """The statistics of one run, one :class:`RunStats` per threshold rule.
 
@@ -199,13 +205,20 @@ def compute_run_stats(
     rules
         The rule labels to reduce (absent rules give empty statistics).
     selection
-        ``all``, ``induced`` or ``first`` (:func:`cascadesweep.analysis.selection.select`).
+        ``all``, ``induced``, ``first`` or ``response``
+        (:func:`cascadesweep.analysis.selection.select`).
     windows
         Per rule, the window W in frames (chosen for the rule's cell across runs);
         None for a rule whose cell has no induced response (nothing selected).
         Ignored for ``all``.
+    definition
+        What counts as one avalanche (default: the kernel's, k = 1, g = 0):
+        the run's avalanches are redefined before the selection
+        (:func:`~cascadesweep.analysis.definitions.redefine_avalanches`).
     """
     sel = parse_selection(selection)
+    d = definition or AvalancheDefinition()
+    ds = redefine_avalanches(ds, d)
     windows = windows or {}
     attrs = ds.attrs
     rule_of = np.asarray(ds["rule"].values).astype(str)
@@ -240,6 +253,8 @@ def compute_run_stats(
                 t_count=np.bincount(t_idx, minlength=t_values.size).astype(np.float64),
                 t_ssum=np.bincount(t_idx, weights=s, minlength=t_values.size),
                 t_s2sum=np.bincount(t_idx, weights=s * s, minlength=t_values.size),
+                min_active=d.min_active,
+                merge_gap=d.merge_gap,
             )
         )
     return out

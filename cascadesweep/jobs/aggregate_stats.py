@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.finite_size import CellAnalysis
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import StoreError
@@ -36,6 +37,7 @@ def aggregate_store(
     n_boot: int = 200,
     collapse_boot: int = 50,
     seed: int = 0,
+    definition: AvalancheDefinition | None = None,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells of a sweep from its runs' statistics, and the complete runs.
 
@@ -51,6 +53,9 @@ def aggregate_store(
         Progress notes.
     n_boot, collapse_boot, seed
         Bootstrap sizes and seed.
+    definition
+        What counts as one avalanche (default: the kernel's); the windows are
+        chosen on the kernel's avalanches (:mod:`cascadesweep.analysis.definitions`).
     """
     summaries = store.summaries()
     if not summaries:
@@ -74,7 +79,7 @@ def aggregate_store(
         for key, rule in windows:
             keys_rules.setdefault(key, []).append(rule)
         collection = collect_run_stats(
-            store.url, store.storage_options, keys_rules, sel.value, windows, client
+            store.url, store.storage_options, keys_rules, sel.value, windows, client, definition
         )
         cells = []
         for rule in rules:
@@ -90,6 +95,7 @@ def aggregate_store(
                     n_boot=n_boot,
                     collapse_boot=collapse_boot,
                     seed=seed,
+                    definition=definition,
                 )
             )
         collection.release()

@@ -19,6 +19,7 @@ import uuid
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import (
     RunAnswer,
     RunQuery,
@@ -37,6 +38,7 @@ def run_stats_task(
     rules: Sequence[str],
     selection: str,
     windows: Mapping[str, int | None],
+    definition: AvalancheDefinition | None = None,
 ) -> dict[str, RunStats]:
     """One run's statistics per rule: from the cache beside the run, else computed and cached.
 
@@ -53,13 +55,14 @@ def run_stats_task(
     win = {r: (None if selection == "all" else windows.get(r)) for r in rules}
     out: dict[str, RunStats] = {}
     for rule in rules:
-        hit = cache.read(key, rule, selection, win[rule], content)
+        hit = cache.read(key, rule, selection, win[rule], content, definition)
         if hit is not None:
             out[rule] = hit
     missing = [r for r in rules if r not in out]
     if missing:
         ds = store.open_run(key)
-        for st in compute_run_stats(ds, missing, selection, {r: win[r] for r in missing}):
+        wins = {r: win[r] for r in missing}
+        for st in compute_run_stats(ds, missing, selection, wins, definition):
             cache.write(st, content)
             out[st.rule] = st
     return out
@@ -122,6 +125,7 @@ def collect_run_stats(
     selection: str,
     windows: Mapping[tuple[str, str], int | None],
     client: Any = None,
+    definition: AvalancheDefinition | None = None,
 ) -> StatsCollection:
     """Compute (or read back) every run's statistics, one task per run.
 
@@ -136,6 +140,8 @@ def collect_run_stats(
         (:func:`~cascadesweep.analysis.cell_stats.selection_windows`).
     client
         A :class:`distributed.Client`: tasks run on its workers; None: here.
+    definition
+        What counts as one avalanche (default: the kernel's).
     """
     keys = sorted(keys_rules)
     args = {k: (list(keys_rules[k]), {r: windows.get((k, r)) for r in keys_rules[k]}) for k in keys}
@@ -143,7 +149,7 @@ def collect_run_stats(
         held: dict[str, Any] = {}
         compact: list[RunStats] = []
         for k in keys:
-            held[k] = (url, storage_options, k, args[k][0], selection, args[k][1])
+            held[k] = (url, storage_options, k, args[k][0], selection, args[k][1], definition)
             compact.extend(_compact(run_stats_task(*held[k])).values())
         return StatsCollection(compact, held)
     token = uuid.uuid4().hex[:8]
@@ -151,7 +157,7 @@ def collect_run_stats(
     for k in keys:
         rules, wins = args[k]
         futures[k] = client.submit(
-            run_stats_task, url, dict(storage_options), k, rules, selection, wins,
+            run_stats_task, url, dict(storage_options), k, rules, selection, wins, definition,
             key=f"cascadesweep-stats-{k}-{token}", pure=False,
         )  # fmt: skip
     small = client.gather([client.submit(_compact, futures[k]) for k in keys])

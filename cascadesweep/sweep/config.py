@@ -35,8 +35,10 @@ every problem at once, each with the dotted path of its field
       sample_every: 100
       trace_frames: 1000
     analysis:
-      selection: all                 # all | induced | first (cascadesweep.analysis.selection)
+      selection: all                 # all | induced | first | response (analysis.selection)
       window: auto                   # frames after a perturbation, or auto (from the data)
+      min_active: 1                  # active frame: >= this many turn (2+: full trace_frames)
+      merge_gap: 0                   # bursts <= this many quiet frames apart: one avalanche
     store: data/quickstart.zarr      # relative to this file, or any fsspec URL
     store_options: {}                # URL stores' fsspec options (endpoint_url, ...; README)
     tracking:
@@ -93,6 +95,7 @@ from pydantic import (
     model_validator,
 )
 
+from cascadesweep.analysis.definitions import AvalancheDefinition, trace_problem
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, local_path
@@ -304,10 +307,21 @@ class ModelSettings(_Strict):
 class AnalysisSettings(_Strict):
     """Which avalanches the analysis (and ``target_avalanches``) counts."""
 
-    selection: Selection = Field(default=Selection.ALL, description="all, induced or first")
+    selection: Selection = Field(default=Selection.ALL, description="all, induced, first, response")
     window: StrictInt | Literal["auto"] = Field(
         default="auto", description="frames after a perturbation, or auto (from the data)"
     )
+    min_active: StrictInt = Field(
+        default=1, ge=1, description="a frame is active when at least this many followers turn"
+    )
+    merge_gap: StrictInt = Field(
+        default=0, ge=0, description="bursts at most this many quiet frames apart are one avalanche"
+    )
+
+    @property
+    def definition(self) -> AvalancheDefinition:
+        """What counts as one avalanche (:mod:`cascadesweep.analysis.definitions`)."""
+        return AvalancheDefinition(self.min_active, self.merge_gap)
 
     @field_validator("window")
     @classmethod
@@ -377,6 +391,10 @@ class SweepConfig(_Strict):
                 "store_options: only URL stores (s3://..., gs://...) take fsspec options; "
                 f"the store {self.store!r} is a local path"
             )
+        if trace := trace_problem(
+            self.analysis.min_active, self.model.trace_frames, self.model.steps
+        ):
+            raise ValueError(trace)
         if isinstance(window, int) and window > self.model.perturb_every:
             raise ValueError(
                 f"analysis.window: {window} frames is longer than the perturbation period "
@@ -443,9 +461,13 @@ class SweepConfig(_Strict):
         track: bool | None = None,
         selection: str | None = None,
         window: int | str | None = None,
+        min_active: int | None = None,
+        merge_gap: int | None = None,
     ) -> SweepConfig:
         """A copy with command-line overrides applied (validated like the file)."""
         data = self.model_dump(mode="json")
+        for name, value in (("min_active", min_active), ("merge_gap", merge_gap)):
+            data["analysis"][name] = data["analysis"][name] if value is None else value
         if selection is not None:
             data["analysis"]["selection"] = str(selection)
         if window is not None:

@@ -1,22 +1,24 @@
 """Per-run analysis statistics cached beside the runs: ``<store>/stats/<run_key>/<entry>``.
 
 An entry is one Zarr v3 group (a single ``zarr.json``) whose attribute
-``cascadesweep_stats`` holds one :class:`~cascadesweep.analysis.run_stats.RunStats`
-(JSON; floats round-trip exactly) together with what it was computed from:
-the run key, the statistics version
-(:data:`~cascadesweep.analysis.run_stats.STATS_VERSION`), the selection, the
-window, the threshold rule, the run's ``content_sha256`` from its marker and a
-digest of the statistics' grids (orders, histogram points).
-The entry's name spells the first five, so other versions or selections sit
-beside it untouched; an entry whose recorded identity or run digest does not
-match (the run was recomputed, the file was edited, another version wrote it)
-is ignored and rewritten. Entries are written whole: locally to a temporary
-sibling renamed into place, on object stores as one object, so a reader never
-sees half an entry, and nothing under ``runs/`` or ``complete/`` is ever
-touched (the cache can be deleted at any time). Every node is a Zarr group,
-so the store stays a valid Zarr hierarchy. :meth:`StatsCache.prune` (run by
-``aggregate`` and ``report``) deletes the entries of runs no longer complete
-and of other statistics versions.
+``cascadesweep_stats`` holds one
+:class:`~cascadesweep.analysis.run_stats.RunStats` (JSON; floats round-trip
+exactly) together with what it was computed from: the run key, the statistics
+version (:data:`~cascadesweep.analysis.run_stats.STATS_VERSION`), the
+selection, the avalanche definition (:mod:`cascadesweep.analysis.definitions`;
+spelled only when it is not the kernel's k = 1, g = 0), the window, the
+threshold rule, the run's ``content_sha256`` from its marker and a digest of
+the statistics' grids (orders, histogram points). The entry's name spells the
+first six, so other versions or selections sit beside it untouched; an entry
+whose recorded identity or run digest does not match (the run was recomputed,
+the file was edited, another version wrote it) is ignored and rewritten.
+Entries are written whole: locally to a temporary sibling renamed into place,
+on object stores as one object, so a reader never sees half an entry, and
+nothing under ``runs/`` or ``complete/`` is ever touched (the cache can be
+deleted at any time). Every node is a Zarr group, so the store stays a valid
+Zarr hierarchy. :meth:`StatsCache.prune` (run by ``aggregate`` and ``report``)
+deletes the entries of runs no longer complete and of other statistics
+versions.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any
 
 import fsspec
 
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import HIST_POINTS, Q_GRID, STATS_VERSION, TOP, RunStats
 from cascadesweep.sweep.store import RunStore
 
@@ -46,10 +49,21 @@ _LAYOUT = hashlib.sha256(Q_GRID.tobytes() + HIST_POINTS.tobytes() + str(TOP).enc
 ]
 
 
-def entry_name(rule: str, selection: str, window: int | None, version: int = STATS_VERSION) -> str:
-    """The entry's folder name: ``v<version>-<selection>-w<window|auto-none>-<rule>``."""
+def entry_name(
+    rule: str,
+    selection: str,
+    window: int | None,
+    version: int = STATS_VERSION,
+    definition: AvalancheDefinition | None = None,
+) -> str:
+    """The entry's folder name: ``v<version>-<selection>[-k<k>g<g>]-w<window|none>-<rule>``.
+
+    The avalanche definition is spelled only when it is not the kernel's own
+    (k = 1, g = 0), so entries written before definitions existed stay valid.
+    """
     safe = re.sub(r"[^A-Za-z0-9._-]", "_", rule)
-    return f"v{version}-{selection}-w{'none' if window is None else int(window)}-{safe}"
+    d = "" if definition is None or definition.is_default else f"-{definition.label}"
+    return f"v{version}-{selection}{d}-w{'none' if window is None else int(window)}-{safe}"
 
 
 class StatsCache:
@@ -65,21 +79,35 @@ class StatsCache:
             return str(Path(self.store.url).joinpath(STATS, *parts))
         return "/".join([self.root.rstrip("/"), STATS, *parts])
 
-    def path(self, key: str, rule: str, selection: str, window: int | None) -> str:
+    def path(
+        self,
+        key: str,
+        rule: str,
+        selection: str,
+        window: int | None,
+        definition: AvalancheDefinition | None = None,
+    ) -> str:
         """Where an entry lives."""
-        return self._path(key, entry_name(rule, selection, window), "zarr.json")
+        name = entry_name(rule, selection, window, definition=definition)
+        return self._path(key, name, "zarr.json")
 
     def read(
-        self, key: str, rule: str, selection: str, window: int | None, content: str | None
+        self,
+        key: str,
+        rule: str,
+        selection: str,
+        window: int | None,
+        content: str | None,
+        definition: AvalancheDefinition | None = None,
     ) -> RunStats | None:
         """The cached statistics, or None when absent, unreadable or not of this identity."""
         try:
-            doc = json.loads(self._read(self.path(key, rule, selection, window)))
+            doc = json.loads(self._read(self.path(key, rule, selection, window, definition)))
             entry = doc["attributes"][STATS_ATTR]
             ident = entry["identity"]
         except (OSError, ValueError, KeyError, TypeError):
             return None
-        want = _identity(key, rule, selection, window, content)
+        want = _identity(key, rule, selection, window, content, definition)
         if ident != want:
             return None
         try:
@@ -88,14 +116,17 @@ class StatsCache:
             return None
         if (stats.key, stats.rule, stats.selection, stats.window) != (key, rule, selection, window):
             return None
+        if (stats.min_active, stats.merge_gap) != _kg(definition):
+            return None
         return stats
 
     def write(self, stats: RunStats, content: str | None) -> str:
         """Write (or replace) the entry of ``stats``; returns its path."""
         key = stats.key
-        ident = _identity(key, stats.rule, stats.selection, stats.window, content)
+        d = AvalancheDefinition(stats.min_active, stats.merge_gap)
+        ident = _identity(key, stats.rule, stats.selection, stats.window, content, d)
         doc = {**_GROUP, "attributes": {STATS_ATTR: {"identity": ident, "stats": stats.to_dict()}}}
-        target = self.path(key, stats.rule, stats.selection, stats.window)
+        target = self.path(key, stats.rule, stats.selection, stats.window, d)
         for parts in ((), (key,)):  # the groups above the entry
             meta = self._path(*parts, "zarr.json")
             if not self._exists(meta):
@@ -152,10 +183,21 @@ class StatsCache:
             self.fs.pipe_file(path, text.encode())
 
 
+def _kg(definition: AvalancheDefinition | None) -> tuple[int, int]:
+    d = definition or AvalancheDefinition()
+    return d.min_active, d.merge_gap
+
+
 def _identity(
-    key: str, rule: str, selection: str, window: int | None, content: str | None
+    key: str,
+    rule: str,
+    selection: str,
+    window: int | None,
+    content: str | None,
+    definition: AvalancheDefinition | None = None,
 ) -> dict[str, Any]:
-    return {
+    extra = {} if definition is None or definition.is_default else definition.as_dict()
+    return extra | {
         "key": key,
         "version": STATS_VERSION,
         "selection": selection,
