@@ -14,7 +14,8 @@ SELECTION = typer.Option(
     None,
     "--selection",
     help="Which avalanches count: all, induced (start within the window after a leader "
-    "perturbation) or first (per perturbation). Default: the sweep file's analysis section.",
+    "perturbation), first (per perturbation) or response (everything one perturbation "
+    "induces, as one event). Default: the sweep file's analysis section.",
     case_sensitive=False,
 )
 
@@ -40,4 +41,18 @@ FORCE = typer.Option(
     False,
     "--force",
     help="Accept more runs than the file's max_runs and more local workers than CPUs.",
+)
+
+
+MIN_ACTIVE = typer.Option(
+    None,
+    "--min-active",
+    help="A frame is active when at least this many followers turn (default: the sweep "
+    "file's analysis.min_active, 1). 2 or more needs the runs' whole activity trace.",
+)
+MERGE_GAP = typer.Option(
+    None,
+    "--merge-gap",
+    help="Bursts separated by at most this many quiet frames form one avalanche (default: "
+    "the sweep file's analysis.merge_gap, 0).",
 )

@@ -7,6 +7,8 @@ import typer
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, window_value
 from cascadesweep.cli._options import (
+    MERGE_GAP,
+    MIN_ACTIVE,
     SCALE,
     SCHEDULER,
     SELECTION,
@@ -29,6 +31,8 @@ def scaling_aggregate(
     no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
     scheduler: str | None = SCHEDULER,
     workers: int | None = WORKERS,
     catalogue: bool = typer.Option(
@@ -53,6 +57,8 @@ def scaling_aggregate(
         track=False if no_track else None,
         selection=selection,
         window=window_value(window),
+        min_active=min_active,
+        merge_gap=merge_gap,
         scheduler=scheduler,
         workers=workers,
     )

@@ -7,6 +7,8 @@ import typer
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, window_value
 from cascadesweep.cli._options import (
+    MERGE_GAP,
+    MIN_ACTIVE,
     OVERWRITE,
     SCALE,
     SCHEDULER,
@@ -33,6 +35,8 @@ def paper_report(
         case_sensitive=False,
     ),
     window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
     overwrite: bool = OVERWRITE,
     scheduler: str | None = SCHEDULER,
     workers: int | None = WORKERS,
@@ -54,7 +58,11 @@ def paper_report(
         )
     check_output_location(out, "--out", exists_ok=overwrite, allow_url=False)
     cfg = load_sweep(file, scale).with_overrides(
-        window=window_value(window), scheduler=scheduler, workers=workers
+        window=window_value(window),
+        scheduler=scheduler,
+        workers=workers,
+        min_active=min_active,
+        merge_gap=merge_gap,
     )
     result = build_report(
         cfg,

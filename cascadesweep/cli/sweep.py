@@ -8,6 +8,8 @@ from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, window_value
 from cascadesweep.cli._options import (
     FORCE,
+    MERGE_GAP,
+    MIN_ACTIVE,
     OVERWRITE,
     SCALE,
     SCHEDULER,
@@ -97,6 +99,8 @@ def sweep_status(
     verify: bool = typer.Option(False, "--verify", help="Also check every run's checksums."),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
     force: bool = FORCE,
 ) -> None:
     """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
@@ -105,8 +109,9 @@ def sweep_status(
     from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(file, scale, force=force).with_overrides(
-        selection=selection, window=window_value(window)
-    )
+        selection=selection, window=window_value(window), min_active=min_active,
+        merge_gap=merge_gap,
+    )  # fmt: skip
     store = RunStore(cfg.store, cfg.store_options)
     summaries = store.summaries() if store.exists() else {}
     specs = plan_runs(cfg, summaries)
@@ -114,6 +119,12 @@ def sweep_status(
     targets = cfg.grid.targets()
     sel = cfg.analysis.selection.value
     typer.echo(f"sweep {cfg.name}  store {cfg.store}  selection {sel}")
+    if not cfg.analysis.definition.is_default:
+        d = cfg.analysis.definition
+        typer.echo(
+            f"avalanches: min_active {d.min_active}, merge_gap {d.merge_gap} (counts below are "
+            "the kernel's avalanches, min_active 1, merge_gap 0: an upper bound)"
+        )
     header = f"{'L':>6} {'eta':>8} {'rule':>10} {'phi_th':>8} {'runs':>11} {'avalanches':>12}"
     if sel != "all":
         header += f" {sel:>10} {'window':>7}"

@@ -9,16 +9,19 @@
    :func:`cascadesweep.analysis.finite_size.aggregate_catalogue`: moments of
    sizes and durations, ``<s>(t)``, the scaling relations and the finite-size
    collapses, with bootstrap errors over runs;
-   after the avalanche selection (``all``, ``induced`` or ``first``: the
-   sweep file's ``analysis`` section, or ``--selection``);
-3. writes the exponents table ``<store>_exponents_<selection>.csv`` and
+   after the avalanche selection (``all``, ``induced``, ``first`` or
+   ``response``: the sweep file's ``analysis`` section, or ``--selection``)
+   under its avalanche definition (``analysis.min_active``, ``merge_gap``:
+   :mod:`cascadesweep.analysis.definitions`);
+3. writes the exponents table ``<store>_exponents_<selection>[_k<k>g<g>].csv`` and
    ``.json`` next to the store (replaced atomically on every run,
    :mod:`cascadesweep.jobs.output`), one pair per selection;
 4. logs one MLflow child run per (eta, rule, selection) under the sweep's
-   parent run (role ``aggregate``, key ``eta=<eta>,rule=<rule>,selection=<s>``,
-   params and tag ``selection``), with the exponents and their statistical
-   (``_err``) and systematic (``_sys``) errors as metrics, problems as a tag,
-   and the figures (``P_c`` per ``L``,
+   parent run (role ``aggregate``, key ``eta=<eta>,rule=<rule>,selection=<s>``
+   and, for a definition other than the kernel's, ``,min_active=<k>,merge_gap=<g>``;
+   params ``selection``, ``min_active``, ``merge_gap`` and tag ``selection``),
+   with the exponents and their statistical (``_err``) and systematic
+   (``_sys``) errors as metrics, problems as a tag, and the figures (``P_c`` per ``L``,
    both collapses, ``sigma(q)``, ``<s>(t)``) as artifacts; the table goes to
    the parent run. Child runs are found by their tags, so re-running updates
    them instead of adding new ones.
@@ -60,12 +63,17 @@ ROLE_AGGREGATE = "aggregate"
 Echo = Callable[[str], None]
 
 
-def exponents_paths(store: str, selection: str = "all") -> tuple[str, str]:
-    """``(<store>_exponents_<selection>.csv, ... .json)``: the table next to the store."""
+def exponents_paths(store: str, selection: str = "all", suffix: str = "") -> tuple[str, str]:
+    """``(<store>_exponents_<selection><suffix>.csv, ... .json)``: the table next to the store.
+
+    ``suffix`` names a non-default avalanche definition (``_k2g5``,
+    :meth:`~cascadesweep.analysis.definitions.AvalancheDefinition.file_suffix`).
+    """
     base = store.rstrip("/")
     if base.endswith(".zarr"):
         base = base[: -len(".zarr")]
-    return f"{base}_exponents_{selection}.csv", f"{base}_exponents_{selection}.json"
+    name = f"{base}_exponents_{selection}{suffix}"
+    return f"{name}.csv", f"{name}.json"
 
 
 def _csv_value(v: Any) -> str:
@@ -78,7 +86,7 @@ def _csv_value(v: Any) -> str:
 
 
 def write_exponents(
-    cells: Sequence[CellAnalysis], store: str, selection: str = "all"
+    cells: Sequence[CellAnalysis], store: str, selection: str = "all", suffix: str = ""
 ) -> tuple[str, str]:
     """Write the exponents table (CSV and JSON) next to the store, replacing earlier ones."""
     rows = [c.row() for c in cells]
@@ -87,7 +95,7 @@ def write_exponents(
         columns.extend(k for k in r if k not in columns)
     lines = [",".join(columns)]
     lines.extend(",".join(_csv_value(r.get(k, "")) for k in columns) for r in rows)
-    csv_path, json_path = exponents_paths(store, selection)
+    csv_path, json_path = exponents_paths(store, selection, suffix)
     write_text(csv_path, "\n".join(lines) + "\n")
     doc = {"columns": columns, "rows": [to_jsonable(r) for r in rows]}
     write_text(json_path, json.dumps(doc, indent=1) + "\n")
@@ -264,6 +272,7 @@ def _track(
             tr.TAG_STORE: cfg.store,
             "cascadesweep.status": cell.status,
             "cascadesweep.selection": cell.selection,
+            "cascadesweep.definition": cell.definition.label,
             "cascadesweep.problems": row["problems"][:4900] or "none",
         }
         params: dict[str, Any] = {
@@ -271,6 +280,7 @@ def _track(
             "rule": cell.rule,
             "threshold_rad": cell.threshold,
             "selection": cell.selection,
+            **cell.definition.as_dict(),
             "window": row.get("windows", "") or "none",
             "variant": cell.variant or cfg.variants[0].value,
             "L_values": row["L_values"] or "none",
@@ -380,9 +390,16 @@ def run_aggregate(
     rules = [r.label for r in cfg.grid.thresholds]
     sel = parse_selection(selection if selection is not None else cfg.analysis.selection)
     win = window if window is not None else cfg.analysis.window
+    definition = cfg.analysis.definition
     opts: dict[str, Any] = dict(n_boot=n_boot, collapse_boot=collapse_boot, seed=seed)
     if method not in ("stats", "catalogue"):
         raise InputError(f"method must be 'stats' or 'catalogue', got {method!r}")
+    if method == "catalogue" and not definition.is_default:
+        raise InputError(
+            f"min_active={definition.min_active}, merge_gap={definition.merge_gap}: the "
+            "catalogue path knows only the kernel's avalanches (min_active 1, merge_gap 0); "
+            "drop --catalogue to use the per-run statistics"
+        )
     if method == "stats":
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
@@ -396,9 +413,11 @@ def run_aggregate(
                 if client is None and cluster:
                     client = stack.enter_context(open_client(cfg, echo=say))
                 found_all, n_runs = aggregate_store(
-                    cfg, store, rules, sel, win, client, say, **opts
+                    cfg, store, rules, sel, win, client, say, definition=definition, **opts
                 )
         except NoSummaryHistograms as exc:
+            if not definition.is_default:
+                raise InputError(f"{exc}: min_active and merge_gap need them") from None
             say(f"{exc}: every avalanche is loaded instead")
             method = "catalogue"
     if method == "catalogue":
@@ -412,7 +431,7 @@ def run_aggregate(
     for cell in cells:
         if cell.n_avalanches == 0:
             cell.status = "empty: no complete runs in this cell"
-    csv_path, json_path = write_exponents(cells, cfg.store, sel.value)
+    csv_path, json_path = write_exponents(cells, cfg.store, sel.value, definition.file_suffix())
     say(f"exponents table: {csv_path}")
     do_track = cfg.tracking.enabled if track is None else track
     ids: dict[str, str] = {}

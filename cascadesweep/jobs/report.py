@@ -593,6 +593,7 @@ def build_report(
             by_selection = gather(
                 store, mine, rules, wanted, window=cfg.analysis.window, client=client, say=say,
                 n_boot=n_boot, collapse_boot=collapse_boot, seed=seed, fss_variants=leaders,
+                definition=cfg.analysis.definition,
             )  # fmt: skip
     except NoSummaryHistograms as exc:
         raise StoreError(
@@ -606,6 +607,10 @@ def build_report(
         f"{cfg.description}".strip(),
         "",
         f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
+        "",
+        f"Avalanches: a frame is active when at least {cfg.analysis.min_active} followers "
+        f"turn, bursts at most {cfg.analysis.merge_gap} quiet frames apart are one avalanche "
+        "(docs/avalanche_definitions.md).",
         "",
     ]
     rule = cfg.grid.thresholds[0].label

@@ -20,6 +20,7 @@ from typing import Any
 import xarray as xr
 
 from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.finite_size import CellAnalysis
 from cascadesweep.analysis.run_stats import RunStats
 from cascadesweep.analysis.selection import parse_selection
@@ -77,6 +78,7 @@ def gather(
     collapse_boot: int,
     seed: int,
     fss_variants: Sequence[str],
+    definition: AvalancheDefinition | None = None,
 ) -> dict[str, SelectionData]:
     """Per selection, the statistics of the variants it is wanted for, and their cells.
 
@@ -97,6 +99,8 @@ def gather(
     fss_variants
         Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes
         are analysed across sizes.
+    definition
+        What counts as one avalanche (default: the kernel's).
     """
     out: dict[str, SelectionData] = {}
     for name, variants in wanted.items():
@@ -125,8 +129,9 @@ def gather(
             if not keys_rules:
                 continue
             collection = collect_run_stats(
-                store.url, store.storage_options, keys_rules, sel.value, windows, client
-            )
+                store.url, store.storage_options, keys_rules, sel.value, windows, client,
+                definition,
+            )  # fmt: skip
             data.stats.extend(collection.compact)
             if variant in fss_variants:
                 for rule in rules:
@@ -151,6 +156,7 @@ def gather(
                                 n_boot=n_boot,
                                 collapse_boot=collapse_boot,
                                 seed=seed,
+                                definition=definition,
                             )
                         )
             collection.release()
