@@ -45,6 +45,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.distributions import as_samples, bootstrap_weights, run_sums
+from cascadesweep.analysis.effective import with_window_systematic
 from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
@@ -229,6 +230,7 @@ class _Core:
     log_m: np.ndarray  # (nL, Q)
     sigma: np.ndarray  # (Q,)
     sigma_reps: np.ndarray  # (B, Q)
+    log_m_reps: np.ndarray  # (B, nL, Q)
 
 
 def _core(
@@ -256,7 +258,7 @@ def _core(
     sigma = _ols_slope(logL, log_m)
     sigma_reps = _ols_slope(logL, np.moveaxis(log_m_reps, 0, 1).reshape(Ls.size, -1))
     sigma_reps = sigma_reps.reshape(n_boot, q.size)
-    return _Core(q, logL, log_m, sigma, sigma_reps)
+    return _Core(q, logL, log_m, sigma, sigma_reps, log_m_reps)
 
 
 def _curvature(core: _Core, q_range: tuple[float, float]) -> tuple[float, float]:
@@ -593,15 +595,8 @@ def fit_moment_sums(
                 continue
             f2 = _fit_range(core, alt)
             if f2["n_q"] >= 3:
-                sens.append(
-                    {
-                        "change": change,
-                        "q_range": alt,
-                        "L": Ls.tolist(),
-                        "slope": f2["slope"],
-                        "tau": f2["tau"],
-                    }
-                )
+                d = {"change": change, "q_range": alt, "L": Ls.tolist()}
+                sens.append(d | {"slope": f2["slope"], "tau": f2["tau"]})
         if Ls.size > min_sizes:
             for change, drop in (("drop_smallest_L", Ls[0]), ("drop_largest_L", Ls[-1])):
                 keep = run_L != drop
@@ -642,7 +637,7 @@ def fit_moment_sums(
         and not fit["sigma_curved"]
     )
     reliable = is_reliable(problems)
-    return MomentScalingResult(
+    res = MomentScalingResult(
         quantity=quantity,
         L=Ls,
         n_avalanches=n_av,
@@ -671,9 +666,11 @@ def fit_moment_sums(
             "slope": fit["slope_reps"],
             "tau": fit["tau_reps"],
             "sigma": core.sigma_reps,
+            "log_moments": core.log_m_reps,
         },
         n_eff=n_eff,
     )
+    return with_window_systematic(res) if sensitivity else res  # analysis/effective.py
 
 
 def moment_analysis(
