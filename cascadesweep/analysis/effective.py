@@ -19,8 +19,8 @@ each with the bootstrap error of the fit (the same replicates, so the
 errors and the drift are jointly resampled). The *drift* is the
 least-squares slope of the pairs' exponent against ``log L`` (at the pairs'
 geometric mid-points), with its bootstrap error; ``|drift / error| > 3``
-flags that one exponent does not describe the sizes measured (the
-:class:`~cascadesweep.analysis.problems.ProblemCode` ``effective_drift``).
+(:data:`DRIFT_Z`, :attr:`EffectiveExponents.drifts`) says that one exponent
+does not describe the sizes measured.
 
 The window spread as a systematic error
 ---------------------------------------

@@ -32,6 +32,7 @@ import xarray as xr
 from cascadesweep.analysis.collapse import CollapseResult, collapse_ccdfs
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.distributions import bootstrap_weights
+from cascadesweep.analysis.effective import effective_summary
 from cascadesweep.analysis.moments import MomentScalingResult, fit_moment_scaling
 from cascadesweep.analysis.problems import (
     Problem,
@@ -141,9 +142,9 @@ class CellAnalysis:
         if found:
             out["spontaneous_fraction_max"] = max(w["spontaneous_fraction"] for w in found)
         if self.sizes is not None:
-            out.update(self.sizes.summary())
+            out.update(self.sizes.summary(), **effective_summary(self.sizes))
         if self.durations is not None:
-            out.update(self.durations.summary())
+            out.update(self.durations.summary(), **effective_summary(self.durations))
         if self.average is not None:
             out.update(m=self.average.m, m_err=self.average.m_err, m_sys=self.average.m_sys)
         if self.relations is not None:

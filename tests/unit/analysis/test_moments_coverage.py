@@ -99,6 +99,8 @@ def test_induced_selection_removes_a_spontaneous_background():
             d["size"].values, d["L"].values, d["run_key"].values, n_boot=100, seed=1
         )
     everything, induced = fits["all"], fits["induced"]
-    total = math.hypot(everything.tau_err, everything.tau_sys)
-    assert abs(_z(everything.tau, 1.5, total)) > 2.0  # the background biases 'all'
+    # the background biases 'all' far beyond its statistical error; the L-window spread
+    # (analysis/effective.py) sees the bias and widens its systematic error accordingly
+    assert abs(_z(everything.tau, 1.5, everything.tau_err)) > 5.0
+    assert everything.tau_sys > 2 * induced.tau_sys
     _check(induced, 1.8, 1.5, spans_decade=True)
