@@ -311,12 +311,8 @@ class AnalysisSettings(_Strict):
     window: StrictInt | Literal["auto"] = Field(
         default="auto", description="frames after a perturbation, or auto (from the data)"
     )
-    min_active: StrictInt = Field(
-        default=1, ge=1, description="a frame is active when at least this many followers turn"
-    )
-    merge_gap: StrictInt = Field(
-        default=0, ge=0, description="bursts at most this many quiet frames apart are one avalanche"
-    )
+    min_active: StrictInt = Field(default=1, ge=1, description="least followers turning, active")
+    merge_gap: StrictInt = Field(default=0, ge=0, description="most quiet frames inside one")
 
     @property
     def definition(self) -> AvalancheDefinition:
@@ -485,6 +481,8 @@ class SweepConfig(_Strict):
             "cluster.address": "--scheduler" if scheduler is not None else None,
             "cluster.workers": "--workers" if workers is not None else None,
             "tracking.uri": "--tracking-uri" if tracking_uri is not None else None,
+            "analysis.min_active": "--min-active" if min_active is not None else None,
+            "analysis.merge_gap": "--merge-gap" if merge_gap is not None else None,
         }
         data["store_options"] = dict(self.store_options)  # excluded from dumps
         try:
