@@ -1,4 +1,4 @@
-"""Bad avalanche definitions on the command line and in sweep files: exit 2, named, nothing written."""
+"""Bad avalanche definitions (command line, sweep files): exit 2, named, nothing written."""
 
 from __future__ import annotations
 
@@ -49,7 +49,10 @@ CASES = [
     ),
     _case("cli-merge-gap-negative", "--merge-gap", "-1", args=("aggregate", "--merge-gap", "-1")),
     _case("cli-merge-gap-float", "--merge-gap", "1.5", args=("aggregate", "--merge-gap", "1.5")),
-    _case("cli-min-active-zero", "--min-active", "0", args=("report", "--out", "r", "--min-active", "0")),
+    _case(
+        "cli-min-active-zero", "--min-active", "0",
+        args=("report", "--out", "r", "--min-active", "0"),
+    ),
     _case("cli-status-min-active", "--min-active", "-3", args=("status", "--min-active", "-3")),
     _case(
         "cli-min-active-short-trace", "min_active", "trace_frames",
