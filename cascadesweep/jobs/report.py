@@ -553,6 +553,7 @@ def build_report(
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
     from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.jobs.convergence import convergence_section
+    from cascadesweep.jobs.report_effective import effective_section
     from cascadesweep.sweep.cluster import open_client
     from cascadesweep.sweep.config import ClusterKind
     from cascadesweep.sweep.plan import plan_runs
@@ -619,6 +620,9 @@ def build_report(
     _distributions_section(by_selection[chosen[0]], out, res, lines)
     fss = {name: by_selection[name] for name in chosen}
     _fss_section(fss, out, res, lines)
+    eff = effective_section(fss, lambda fig, name: _save(fig, out, name, res), lines)
+    if eff:
+        res.numbers["effective_exponents"] = eff
     conv = convergence_section(
         fss, LEADER_VARIANTS, PAPER_TABLE_I, lambda fig, name: _save(fig, out, name, res), lines,
         n_boot=n_boot, seed=seed, echo=say,
