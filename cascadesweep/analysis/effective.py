@@ -40,16 +40,36 @@ and the ingredient adds nothing.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from cascadesweep.analysis.moments import MomentScalingResult
+
+class MomentFit(Protocol):
+    """What this module reads of a :class:`~cascadesweep.analysis.moments.MomentScalingResult`."""
+
+    quantity: str
+    L: np.ndarray
+    q: np.ndarray
+    q_range: tuple[float, float]
+    log_moments: np.ndarray
+    replicates: dict[str, np.ndarray]
+    slope: float
+    tau: float
+    slope_sys: float
+    tau_sys: float
+    sensitivity: list[dict[str, Any]]
+
+    @property
+    def names(self) -> tuple[str, str]: ...
+
+
+_Fit = TypeVar("_Fit", bound=MomentFit)
 
 __all__ = [
     "DRIFT_Z",
     "EffectiveExponents",
+    "MomentFit",
     "effective_exponents",
     "effective_summary",
     "window_systematic",
@@ -136,7 +156,7 @@ def _slopes(logL: np.ndarray, log_m: np.ndarray, groups: list[np.ndarray]) -> np
     return np.stack(out, axis=-2)  # (..., groups, Q)
 
 
-def effective_exponents(res: MomentScalingResult, width: int = 3) -> EffectiveExponents:
+def effective_exponents(res: MomentFit, width: int = 3) -> EffectiveExponents:
     """The local exponents between successive sizes and over windows of ``width`` sizes.
 
     Parameters
@@ -191,7 +211,7 @@ def effective_exponents(res: MomentScalingResult, width: int = 3) -> EffectiveEx
     )
 
 
-def window_systematic(res: MomentScalingResult, width: int = 3) -> tuple[float, float]:
+def window_systematic(res: MomentFit, width: int = 3) -> tuple[float, float]:
     """The window spread (module docstring) of (slope, tau); NaN without two windows."""
     eff = effective_exponents(res, width)
     win = eff.kind == "window"
@@ -212,7 +232,7 @@ def _pm(x: float, e: float) -> str:
     return f"{x:.3f}±{e:.3f}" if np.isfinite(x) else "-"
 
 
-def effective_summary(res: MomentScalingResult | None) -> dict[str, Any]:
+def effective_summary(res: MomentFit | None) -> dict[str, Any]:
     """Table columns: ``<D>_eff`` (pairs, ``L_lo-L_hi:value±err``), ``<D>_drift``, ``_drift_z``."""
     if res is None or np.asarray(res.L).size < 2:
         return {}
@@ -233,7 +253,7 @@ def effective_summary(res: MomentScalingResult | None) -> dict[str, Any]:
     }
 
 
-def with_window_systematic(res: MomentScalingResult) -> MomentScalingResult:
+def with_window_systematic(res: _Fit) -> _Fit:
     """``res`` with the window spread added in quadrature to its systematic errors.
 
     The spread enters the ``sensitivity`` list as the entry ``L_window`` (its
