@@ -223,8 +223,9 @@ def merge_bursts(
         raise InputError("merge_bursts: the avalanche records are not in start order")
     duration = np.asarray(records["duration"], np.int64)
     end = start + duration
-    new_group = np.ones(start.size, bool)
-    new_group[1:] = start[1:] - end[:-1] > merge_gap
+    reach = np.maximum.accumulate(end)  # the latest end so far (records of tracked or
+    new_group = np.ones(start.size, bool)  # synthetic data may overlap; the kernel's do not)
+    new_group[1:] = start[1:] - reach[:-1] > merge_gap
     first = np.flatnonzero(new_group)
     group = np.cumsum(new_group) - 1
     size = np.bincount(group, weights=np.asarray(records["size"], np.float64)).astype(np.int64)
