@@ -18,11 +18,13 @@ bootstrap standard deviation, and *systematic*, the largest change of the
 exponent over the sensitivity refits: the ``q`` range's lower end moved by
 +-0.5 (never below ``tau - 1 + 0.5``), its upper end by +-1 (never beyond the
 orders whose moments rest on at least 10 effective avalanches), the smallest
-size dropped, the largest size dropped. Tables print both, and comparisons
-with other values use their quadrature sum (:meth:`MomentScalingResult.total_errors`).
+size dropped, the largest size dropped; and, in quadrature, the spread of the
+exponent over windows of three successive sizes beyond their own errors (refit
+``L_window``, :mod:`cascadesweep.analysis.effective`: slow cut-offs). Tables print
+both; comparisons use their quadrature sum (:meth:`MomentScalingResult.total_errors`).
 On synthetic families with known exponents (exponential, Gaussian and
-stretched cut-offs; tau from 1.5 to 2.2) the truth lies within two total
-errors (``tests/unit/analysis/test_moments_coverage.py``); the statistical
+stretched cut-offs; tau from 1.3 to 2.2) the truth lies within two total
+errors (``tests/unit/analysis/test_moments_coverage*.py``); the statistical
 error alone misses it where corrections to scaling are large.
 
 Diagnostics: the ``sigma(q)`` table with errors, residuals of the line, a
@@ -97,7 +99,7 @@ class MomentScalingResult:
         (statistical).
     slope_sys, tau_sys
         Systematic errors: the largest change of the exponent over the
-        sensitivity refits (module docstring); NaN without refits.
+        refits, the L-window spread in quadrature (module docstring); NaN without refits.
     residuals
         ``sigma - (slope q + intercept)`` for the ``q`` in the fit range.
     linearity_z, sigma_curved

@@ -9,6 +9,8 @@ synthetic laws, of relative order s_c**-1 or t_c**-1 at the smallest L
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -60,12 +62,17 @@ def test_truncated_power_law_exponents_recovered(tau, D, z, Ls, n_per_run):
     changes = {d["change"] for d in rs.sensitivity}
     assert {"drop_smallest_L", "drop_largest_L"} <= changes
     assert changes & {"q_min-", "q_min+"} and changes & {"q_max-", "q_max+"}
-    # the systematic error is the largest move over those refits
+    # the systematic error is the largest move over those refits and, in quadrature, the
+    # spread over windows of successive sizes (entry L_window, analysis/effective.py)
     for res in (rs, rt):
-        assert res.slope_sys == pytest.approx(
-            max(abs(d["slope"] - res.slope) for d in res.sensitivity)
-        )
-        assert res.tau_sys == pytest.approx(max(abs(d["tau"] - res.tau) for d in res.sensitivity))
+        refits = [d for d in res.sensitivity if d["change"] != "L_window"]
+        (window,) = [d for d in res.sensitivity if d["change"] == "L_window"]
+        for name, value, sys in (
+            ("slope", res.slope, res.slope_sys),
+            ("tau", res.tau, res.tau_sys),
+        ):
+            largest = max(abs(d[name] - value) for d in refits)
+            assert sys == pytest.approx(math.hypot(largest, window[name] - value))
 
 
 def test_branching_process_mean_field_exponents():
