@@ -142,8 +142,15 @@ def _line(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _std(x: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.nanstd(x, axis=0, ddof=1) if x.shape[0] > 1 else np.full(x.shape[1:], np.nan)
+    """Standard deviation over replicates (axis 0) of the finite values; NaN below two."""
+    x = np.asarray(x, np.float64)
+    ok = np.isfinite(x)
+    n = ok.sum(axis=0)
+    filled = np.where(ok, x, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = filled.sum(axis=0) / n
+        var = (np.where(ok, x - mean, 0.0) ** 2).sum(axis=0) / (n - 1)
+    return np.where(n >= 2, np.sqrt(var), np.nan)
 
 
 def _slopes(logL: np.ndarray, log_m: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
@@ -192,8 +199,8 @@ def effective_exponents(res: MomentFit, width: int = 3) -> EffectiveExponents:
         xc = mid - mid.mean()
         drift = float(a[:n_pairs] @ xc / (xc @ xc))
         if a_r.shape[0] > 1:
-            drift_err = float(np.nanstd(a_r[:, :n_pairs] @ xc / (xc @ xc), ddof=1))
-    drift_z = drift / drift_err if drift_err > 0 else float("nan")
+            drift_err = float(_std((a_r[:, :n_pairs] @ xc / (xc @ xc))[:, None])[0])
+    drift_z = drift / drift_err if drift_err > 0 and np.isfinite(drift) else float("nan")
     return EffectiveExponents(
         quantity=res.quantity,
         names=res.names,
@@ -224,7 +231,8 @@ def window_systematic(res: MomentFit, width: int = 3) -> tuple[float, float]:
     ):
         e = np.where(np.isfinite(err), err, 0.0)
         excess = np.maximum(np.abs(value - glob) - e, 0.0)
-        out.append(float(np.nanmax(excess)) if np.isfinite(excess).any() else float("nan"))
+        finite = excess[np.isfinite(excess)]
+        out.append(float(finite.max()) if finite.size else float("nan"))
     return out[0], out[1]
 
 
