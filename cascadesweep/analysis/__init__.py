@@ -5,7 +5,9 @@ public API of the scaling analysis is re-exported here; the tracked-data
 analysis is :mod:`cascadesweep.analysis.tracks` (with
 :mod:`~cascadesweep.analysis.trajectories`, :mod:`~cascadesweep.analysis.nullmodel`
 and :mod:`~cascadesweep.analysis.leadership`), synthetic catalogues with known
-exponents :mod:`cascadesweep.analysis.synthetic`. Fits report their diagnostics
+exponents :mod:`cascadesweep.analysis.synthetic`, what counts as one avalanche
+:mod:`cascadesweep.analysis.definitions` (``select(..., "response")`` in
+:mod:`~cascadesweep.analysis.selection`). Fits report their diagnostics
 as :class:`~cascadesweep.analysis.problems.Problem` codes. Jobs that read stores
 and write results are in :mod:`cascadesweep.jobs`, figures in :mod:`cascadesweep.plots`.
 """
@@ -13,6 +15,11 @@ and write results are in :mod:`cascadesweep.jobs`, figures in :mod:`cascadesweep
 from __future__ import annotations
 
 from cascadesweep.analysis.collapse import CollapseResult, collapse_ccdfs
+from cascadesweep.analysis.definitions import (
+    AvalancheDefinition,
+    make_definition,
+    redefine_avalanches,
+)
 from cascadesweep.analysis.distributions import (
     LogBinnedDensity,
     bootstrap_moments,
@@ -24,6 +31,7 @@ from cascadesweep.analysis.distributions import (
     moments,
     run_sums,
 )
+from cascadesweep.analysis.effective import EffectiveExponents, effective_exponents
 from cascadesweep.analysis.finite_size import (
     CellAnalysis,
     aggregate_catalogue,
@@ -40,9 +48,11 @@ from cascadesweep.analysis.scaling import (
 )
 
 __all__ = [
+    "AvalancheDefinition",
     "AverageSizeResult",
     "CellAnalysis",
     "CollapseResult",
+    "EffectiveExponents",
     "LogBinnedDensity",
     "MomentScalingResult",
     "Problem",
@@ -59,10 +69,13 @@ __all__ = [
     "cell_status",
     "check_scaling_relations",
     "collapse_ccdfs",
+    "effective_exponents",
     "fit_average_size",
     "fit_moment_scaling",
     "log_binned_density",
+    "make_definition",
     "moment_analysis",
     "moments",
+    "redefine_avalanches",
     "run_sums",
 ]
