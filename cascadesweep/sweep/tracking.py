@@ -93,7 +93,7 @@ PARENT_TAG = "mlflow.parentRunId"
 #: :func:`cascadesweep.sweep.ui.runs_url`
 VIEW_KEY = "cascadesweep-runs"
 VIEW_COLUMNS = (
-    ("params", ("variant", "L_values", "selection", "size_q_range")),
+    ("params", ("variant", "L_values", "selection", "merge_gap", "min_active", "size_q_range")),
     ("metrics", ("D", "tau_s", "z", "tau_t", "m", "runs_done", "avalanches")),
 )
 
