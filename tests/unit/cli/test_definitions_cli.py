@@ -80,3 +80,14 @@ def test_the_options_are_accepted_by_validate(tmp_path: Path) -> None:
     )  # fmt: skip
     out = run_case(ok, tmp_path)
     assert out.code == 0, out.explain()
+
+
+def test_status_names_the_definition(tmp_path: Path) -> None:
+    from tests.fixtures.bad_input import invoke
+
+    case = _case("status", "", "", analysis={"selection": "response"})
+    inv = case.build(tmp_path)
+    code, out, tb = invoke(["status", inv.args[1], "--merge-gap", "2"], tmp_path)
+    assert code == 0 and tb is None, out
+    assert "selection response" in out
+    assert "min_active 1, merge_gap 2" in out and "upper bound" in out
