@@ -7,7 +7,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from cascadesweep.analysis.effective import EffectiveExponents
-from cascadesweep.plots._figure import figure_and_axes
+from cascadesweep.plots._figure import figure_and_axes, no_minor_labels
 
 __all__ = ["plot_effective_exponents"]
 
@@ -34,6 +34,7 @@ def plot_effective_exponents(
     if glob is not None and np.isfinite(glob):
         ax.axhline(glob, color="0.5", lw=1, label=f"{name} (all sizes)")
     ax.set_xscale("log")
+    no_minor_labels(ax)
     ax.set_xlabel("L")
     ax.set_ylabel(f"effective {name}")
     ax.set_title(f"drift {eff.drift:.3g} ± {eff.drift_err:.2g} per ln L", fontsize=9)
