@@ -551,6 +551,7 @@ def build_report(
         cannot give an induced selection's windows.
     """
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
+    from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.jobs.convergence import convergence_section
     from cascadesweep.jobs.report_effective import effective_section
@@ -567,6 +568,8 @@ def build_report(
     if (out / "summary.md").exists() and not overwrite:
         raise InputError(f"--out: {out} already holds a report; pass --overwrite to replace it")
     store = RunStore(cfg.store, cfg.store_options)
+    # what counts as one avalanche (a config without the options: the kernel's own)
+    definition = getattr(cfg.analysis, "definition", None) or AvalancheDefinition()
     summaries = store.summaries() if store.exists() else {}
     if keys is None:
         keys = [spec.key for spec in plan_runs(cfg, summaries) if spec.key in summaries]
@@ -594,7 +597,7 @@ def build_report(
             by_selection = gather(
                 store, mine, rules, wanted, window=cfg.analysis.window, client=client, say=say,
                 n_boot=n_boot, collapse_boot=collapse_boot, seed=seed, fss_variants=leaders,
-                definition=cfg.analysis.definition,
+                definition=definition,
             )  # fmt: skip
     except NoSummaryHistograms as exc:
         raise StoreError(
@@ -609,8 +612,8 @@ def build_report(
         "",
         f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
         "",
-        f"Avalanches: a frame is active when at least {cfg.analysis.min_active} followers "
-        f"turn, bursts at most {cfg.analysis.merge_gap} quiet frames apart are one avalanche "
+        f"Avalanches: a frame is active when at least {definition.min_active} followers "
+        f"turn, bursts at most {definition.merge_gap} quiet frames apart are one avalanche "
         "(docs/avalanche_definitions.md).",
         "",
     ]
