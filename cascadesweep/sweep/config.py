@@ -81,7 +81,7 @@ import hashlib
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import (
     BaseModel,
@@ -95,7 +95,7 @@ from pydantic import (
     model_validator,
 )
 
-from cascadesweep.analysis.definitions import AvalancheDefinition, trace_problem
+from cascadesweep.analysis.definitions import trace_problem
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, local_path
@@ -106,6 +106,7 @@ from cascadesweep.params import (
     factor_label,
 )
 from cascadesweep.preflight import check_protocol
+from cascadesweep.sweep.analysis_settings import AnalysisSettings
 from cascadesweep.sweep.document import (
     SweepConfigError,
     apply_scale,
@@ -302,29 +303,6 @@ class ModelSettings(_Strict):
     def steps(self) -> int:
         """Recorded steps per run."""
         return self.perturbations * self.perturb_every
-
-
-class AnalysisSettings(_Strict):
-    """Which avalanches the analysis (and ``target_avalanches``) counts."""
-
-    selection: Selection = Field(default=Selection.ALL, description="all, induced, first, response")
-    window: StrictInt | Literal["auto"] = Field(
-        default="auto", description="frames after a perturbation, or auto (from the data)"
-    )
-    min_active: StrictInt = Field(default=1, ge=1, description="least followers turning, active")
-    merge_gap: StrictInt = Field(default=0, ge=0, description="most quiet frames inside one")
-
-    @property
-    def definition(self) -> AvalancheDefinition:
-        """What counts as one avalanche (:mod:`cascadesweep.analysis.definitions`)."""
-        return AvalancheDefinition(self.min_active, self.merge_gap)
-
-    @field_validator("window")
-    @classmethod
-    def _window(cls, value: int | str) -> int | str:
-        if isinstance(value, int) and value < 1:
-            raise ValueError(f"window must be at least 1 frame (got {value})")
-        return value
 
 
 class SweepConfig(_Strict):
