@@ -241,7 +241,11 @@ def _pm(x: float, e: float) -> str:
 
 
 def effective_summary(res: MomentFit | None) -> dict[str, Any]:
-    """Table columns: ``<D>_eff`` (pairs, ``L_lo-L_hi:value±err``), ``<D>_drift``, ``_drift_z``."""
+    """Table columns: ``<D>_eff`` (pairs, ``L_lo-L_hi:value±err``), ``<D>_drift``, ``_drift_z``.
+
+    ``<D>_window_sys`` and ``<tau>_window_sys``: the L-window spread inside ``_sys``
+    (:func:`with_window_systematic`), so that the refits' part can be told from it.
+    """
     if res is None or np.asarray(res.L).size < 2:
         return {}
     eff = effective_exponents(res)
@@ -253,11 +257,18 @@ def effective_summary(res: MomentFit | None) -> dict[str, Any]:
             eff.L_lo[pairs], eff.L_hi[pairs], eff.slope[pairs], eff.slope_err[pairs], strict=True
         )
     )
+    t = eff.names[1]
+    window = [d for d in res.sensitivity if d.get("change") == "L_window"]
+    spread = {
+        f"{a}_window_sys": abs(window[0]["slope"] - res.slope) if window else float("nan"),
+        f"{t}_window_sys": abs(window[0]["tau"] - res.tau) if window else float("nan"),
+    }
     return {
         f"{a}_eff": text,
         f"{a}_drift": eff.drift,
         f"{a}_drift_err": eff.drift_err,
         f"{a}_drift_z": eff.drift_z,
+        **spread,
     }
 
 

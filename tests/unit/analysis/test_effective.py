@@ -57,6 +57,7 @@ def test_summary_columns():
     row = effective_summary(res)
     assert row["D_eff"].startswith("16-32:") and row["D_eff"].count(":") == 4
     assert np.isfinite(row["D_drift_z"]) and row["D_drift_err"] > 0
+    assert 0 <= row["D_window_sys"] <= res.slope_sys and 0 <= row["tau_s_window_sys"] <= res.tau_sys
     assert effective_summary(None) == {}
 
 
