@@ -81,7 +81,7 @@ import hashlib
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal  # noqa: F401  (Literal: main's ModelSettings.warmup)
 
 from pydantic import (
     BaseModel,
