@@ -100,6 +100,8 @@ def stationarity_section(
     lines += [header, "|" + "---|" * (4 + len(_COLUMNS))]
     for (eta, L), mine in sorted(groups.items()):
         for rule in rules:
+            if any(rule not in blocks[k]["rules"] for k in mine):
+                continue  # a rule of other runs in the store
             drifts = cell_drifts([blocks[k] for k in mine], rule)
             bad = drifting(drifts)
             if bad:
@@ -146,7 +148,8 @@ def _figure(
             mine = [blocks[k] for k in groups[(eta, L)]]
             t = (np.arange(DEFAULT_BLOCKS) + 0.5) / DEFAULT_BLOCKS
             axes[0, col].plot(t, block_values(mine, top), "o-", color=colour, label=L)
-            axes[1, col].plot(t, block_values(mine, "rate_early", rule), "o-", color=colour)
+            if all(rule in b["rules"] for b in mine):
+                axes[1, col].plot(t, block_values(mine, "rate_early", rule), "o-", color=colour)
         axes[0, col].set_title(f"eta = {eta:g}")
         axes[0, col].set_ylabel("neighbours within R" if probe else "polarization")
         axes[1, col].set_ylabel(f"early avalanches per period ({rule})")

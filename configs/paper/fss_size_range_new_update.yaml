@@ -46,3 +46,11 @@ scales:
   small-sizes:
     grid:
       L: [64, 48, 32, 24, 16]
+  paper:                      # the paper's statistics: 10^5 induced avalanches per cell and rule
+    grid:
+      target_avalanches: 100000
+      max_seeds: 5000
+    store: ../../data/paper-scale/fss_new_update.zarr
+    cluster:
+      kind: slurm
+      workers: 64

@@ -38,7 +38,7 @@ def test_run_key_is_the_hash_of_the_canonical_parameters():
         {"threshold_factors": (2.8,)},
         {"variant": "fixed_leader"},
         {"position_update": "new"},
-        {"warmup_auto": {"cap": 10_000}},
+        {"warmup_auto": {"cap": 100_000}},
         {"leader_weight": 2.0},
         {"perturb_every": 100},
         {"v0": 0.05},

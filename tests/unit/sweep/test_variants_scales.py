@@ -110,4 +110,5 @@ def test_multi_variant_sweep_end_to_end(tmp_path):
     status = cli("status", str(path))
     assert status.returncode == 0, status.stderr
     assert "runs: 3/3 complete" in status.stdout
-    assert status.stdout.count("fixed_leader") == 2  # one line per threshold rule
+    rows = [line for line in status.stdout.splitlines() if line.split()[:1] == ["fixed_leader"]]
+    assert len(rows) == 2  # one line per threshold rule
