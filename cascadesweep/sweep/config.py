@@ -95,7 +95,7 @@ from pydantic import (
 
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
-from cascadesweep.locations import is_url, local_path
+from cascadesweep.locations import is_url, resolve_location
 from cascadesweep.params import (
     SimulationParams,
     Variant,
@@ -219,8 +219,8 @@ class Grid(_Strict):
             return value
         if not value:
             raise ValueError("the seed list is empty")
-        if any(s < 0 for s in value):
-            raise ValueError(f"seeds must be non-negative (got {value})")
+        if any(not 0 <= s < 2**63 for s in value):
+            raise ValueError(f"seeds must lie in [0, 2**63) (got {value})")
         if len(set(value)) != len(value):
             raise ValueError(f"duplicate seeds in {value}")
         return value
@@ -535,15 +535,14 @@ class SweepConfig(_Strict):
         return out
 
 
-def _resolve_location(value: Any, base: Path | None) -> Any:
-    if not isinstance(value, str) or not value:
+def _resolve_location(value: Any, base: Path | None, field: str, problems: list[str]) -> Any:
+    if not isinstance(value, str):
         return value
-    if is_url(value):
+    try:
+        return resolve_location(value, base)
+    except InputError as exc:
+        problems.append(f"{field}: {exc} (got {value[:200]!r})")
         return value
-    path = Path(local_path(value)).expanduser()
-    if not path.is_absolute():
-        path = (base or Path.cwd()) / path
-    return str(path.resolve())
 
 
 def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfig:
@@ -557,12 +556,15 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
         )
     data = dict(data)
     base = source.parent if source is not None else None
+    problems: list[str] = []
     if "store" in data:
-        data["store"] = _resolve_location(data["store"], base)
+        data["store"] = _resolve_location(data["store"], base, "store", problems)
     cluster = data.get("cluster")
     if isinstance(cluster, dict) and isinstance(cluster.get("security"), dict):
         security = {
-            k: _resolve_location(v, base) if k.startswith("tls_") else v
+            k: _resolve_location(v, base, f"cluster.security.{k}", problems)
+            if k.startswith("tls_")
+            else v
             for k, v in cluster["security"].items()
         }
         data["cluster"] = {**cluster, "security": security}
@@ -571,12 +573,11 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
         uri = tracking["uri"]
         if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
             # sqlite:///relative.db is relative to the sweep file, like the store
-            rel = uri[len("sqlite:///") :]
-            tracking = {**tracking, "uri": f"sqlite:///{_resolve_location(rel, base)}"}
-            data["tracking"] = tracking
+            rel = _resolve_location(uri[len("sqlite:///") :], base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": f"sqlite:///{rel}"}
         elif uri.startswith(("./", "../", "~")):
-            data["tracking"] = {**tracking, "uri": _resolve_location(uri, base)}
-    problems: list[str] = []
+            uri = _resolve_location(uri, base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": uri}
     cfg: SweepConfig | None = None
     try:
         cfg = SweepConfig.model_validate(data)

@@ -4,8 +4,14 @@ YAML lets a mapping give a key twice and keeps the last value, so a file with
 ``L: [8]`` and later ``L: [12]`` would silently run only L = 12; such files
 are refused here, each duplicate named with its field path and both lines.
 The safe loader constructs no Python objects (``!!python/...`` tags are
-errors). :func:`apply_scale` merges one entry of the file's ``scales``
-section into the document; the schema is :mod:`cascadesweep.sweep.config`'s.
+errors), and the file is read with bounds, so that no sweep file can cost more
+than its size: at most :data:`MAX_SWEEP_BYTES`, no anchors or aliases (``&a``,
+``*a``, ``<<: *a``; a "billion laughs" file of 1 KB expands 9 times per
+level, and an alias can refer to itself), nesting at most :data:`MAX_DEPTH`
+levels, every string at most :data:`MAX_SCALAR_CHARS` characters and every
+integer a 64-bit one. Each refusal names the field path and the line.
+:func:`apply_scale` merges one entry of the file's ``scales`` section into the
+document; the schema is :mod:`cascadesweep.sweep.config`'s.
 :func:`format_errors` writes a schema error as one line per problem, each with
 its field path and the value given.
 """
@@ -21,7 +27,24 @@ from pydantic import ValidationError
 
 from cascadesweep.errors import InputError
 
-__all__ = ["SweepConfigError", "apply_scale", "format_errors", "read_sweep_text", "read_yaml"]
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_SCALAR_CHARS",
+    "MAX_SWEEP_BYTES",
+    "SweepConfigError",
+    "apply_scale",
+    "format_errors",
+    "read_sweep_text",
+    "read_yaml",
+]
+
+#: Largest sweep file read (the largest shipped one is under 3 KB).
+MAX_SWEEP_BYTES = 256 * 1024
+#: Deepest nesting of mappings and lists (a sweep file needs 4).
+MAX_DEPTH = 32
+#: Longest string (a path can be at most 4096 bytes on Linux).
+MAX_SCALAR_CHARS = 4096
+_INT64 = 2**63
 
 
 class SweepConfigError(InputError):
@@ -31,9 +54,15 @@ class SweepConfigError(InputError):
 def read_sweep_text(path: Path) -> str:
     """The text of a sweep file, which must be UTF-8 (a byte-order mark is allowed)."""
     try:
-        raw = path.read_bytes()
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_SWEEP_BYTES + 1)
     except OSError as exc:
         raise SweepConfigError(f"cannot read sweep file {path}: {exc.strerror}") from None
+    if len(raw) > MAX_SWEEP_BYTES:
+        raise SweepConfigError(
+            f"sweep file {path} is larger than {MAX_SWEEP_BYTES // 1024} KiB; "
+            "a sweep file is a few KB of YAML"
+        )
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -41,6 +70,87 @@ def read_sweep_text(path: Path) -> str:
             f"sweep file {path} is not UTF-8 text (byte {exc.start}: {exc.reason}); "
             "a sweep file is YAML"
         ) from None
+
+
+class _Refused(Exception):
+    """A bound of :class:`_BoundedLoader` was hit (field path, line, what)."""
+
+    def __init__(self, field: str, line: int, what: str):
+        super().__init__(f"{field or 'sweep'}: {what} (line {line})")
+
+
+def _component(parent: yaml.Node | None, index: Any) -> str:
+    if isinstance(index, yaml.ScalarNode):
+        return str(index.value)[:80]
+    if isinstance(index, int) and not isinstance(index, bool):
+        return str(index)
+    return "<key>" if isinstance(parent, yaml.MappingNode) else ""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """The safe loader without anchors and aliases, with a depth, string and integer bound.
+
+    The bounds are checked as the document is composed, event by event, so
+    refusing costs no more than reading the file up to the offending node.
+    """
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._fields: list[str] = []
+
+    def _field(self) -> str:
+        parts = [p for p in self._fields if p]
+        if len(parts) > 8:  # a path 5,000 levels deep is not worth printing
+            return ".".join(parts[:6]) + f"...({len(parts)} levels)"
+        return ".".join(parts)
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        self._fields.append(_component(parent, index))
+        try:
+            event = self.peek_event()
+            line = event.start_mark.line + 1
+            if isinstance(event, yaml.AliasEvent):
+                raise _Refused(
+                    self._field(),
+                    line,
+                    f"YAML alias *{event.anchor} refused: a sweep file may not use anchors "
+                    "or aliases (they can expand a small file without bound); write the "
+                    "values out",
+                )
+            if getattr(event, "anchor", None) is not None:
+                raise _Refused(
+                    self._field(),
+                    line,
+                    f"YAML anchor &{event.anchor} refused: a sweep file may not use anchors "
+                    "or aliases (they can expand a small file without bound); write the "
+                    "values out",
+                )
+            if len(self._fields) > MAX_DEPTH + 1:
+                raise _Refused(
+                    self._field(),
+                    line,
+                    f"nested more than {MAX_DEPTH} levels deep; a sweep file needs a few",
+                )
+            if isinstance(event, yaml.ScalarEvent) and len(event.value) > MAX_SCALAR_CHARS:
+                raise _Refused(
+                    self._field(),
+                    line,
+                    f"a string of {len(event.value)} characters, longer than the "
+                    f"{MAX_SCALAR_CHARS} allowed (starts {event.value[:40]!r})",
+                )
+            node = super().compose_node(parent, index)
+            if isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:int":
+                value = self.construct_object(node)
+                if isinstance(value, int) and not -_INT64 <= value < _INT64:
+                    raise _Refused(
+                        self._field(),
+                        line,
+                        f"integer {node.value} is out of the 64-bit range "
+                        f"[-2**63, 2**63) (got {value})",
+                    )
+            return node
+        finally:
+            self._fields.pop()
 
 
 def _duplicate_keys(node: yaml.Node, path: str = "") -> list[str]:
@@ -67,25 +177,38 @@ def _duplicate_keys(node: yaml.Node, path: str = "") -> list[str]:
 
 
 def read_yaml(text: str, source: Path | None = None) -> Any:
-    """Parse one YAML document with the safe loader, refusing duplicate keys.
+    """Parse one YAML document with the bounded safe loader, refusing duplicate keys.
 
     Raises
     ------
     SweepConfigError
         For invalid YAML (with its line), several documents, tags the safe
-        loader does not construct (``!!python/...``), or a key given twice in
-        one mapping (each one named with its field path and lines).
+        loader does not construct (``!!python/...``), a key given twice in
+        one mapping (each one named with its field path and lines), or a
+        bound of the loader (anchors and aliases, depth, string length,
+        integers beyond 64 bits, size; see the module docstring).
     """
     name = str(source) if source is not None else "<text>"
+    if len(text) > MAX_SWEEP_BYTES:
+        raise SweepConfigError(
+            f"sweep file {name} is larger than {MAX_SWEEP_BYTES // 1024} KiB; "
+            "a sweep file is a few KB of YAML"
+        )
+    loader = _BoundedLoader(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        if node is not None:
-            dups = _duplicate_keys(node)
-            if dups:
-                raise SweepConfigError(f"invalid sweep file {name}:\n  " + "\n  ".join(dups))
-        return yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        dups = _duplicate_keys(node)
+        if dups:
+            raise SweepConfigError(f"invalid sweep file {name}:\n  " + "\n  ".join(dups))
+        return loader.construct_document(node)
+    except _Refused as exc:
+        raise SweepConfigError(f"invalid sweep file {name}:\n  {exc}") from None
     except yaml.YAMLError as exc:
         raise SweepConfigError(f"sweep file {name} is not valid YAML: {exc}") from None
+    finally:
+        loader.dispose()
 
 
 def _merge(base: Any, overlay: Any) -> Any:
