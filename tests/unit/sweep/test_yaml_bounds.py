@@ -168,16 +168,19 @@ def test_the_base_text_is_valid(tmp_path: Path) -> None:
 def test_alias_bomb_is_refused_within_two_seconds(levels: int) -> None:
     """9 levels once ran for minutes (x9 per level); 30 would be 9**30 strings."""
     text = laughs(levels) + sweep_text(seeds=f"*l{levels}")
+    parse_sweep(sweep_text())  # the schema's first use is not what is timed
     t0 = time.perf_counter()
     with pytest.raises(SweepConfigError, match="anchor &l0"):
         parse_sweep(text)
     assert time.perf_counter() - t0 < 2.0
 
 
-def test_deep_nesting_is_refused_within_two_seconds() -> None:
+@pytest.mark.parametrize("depth", [5_000, 100_000])
+def test_deep_nesting_is_refused_within_two_seconds(depth: int) -> None:
+    parse_sweep(sweep_text())  # the schema's first use is not what is timed
     t0 = time.perf_counter()
     with pytest.raises(SweepConfigError, match=r"grid\.seeds\.0\.0.*levels"):
-        parse_sweep(sweep_text(seeds=nested(100_000)))
+        parse_sweep(sweep_text(seeds=nested(depth)))
     assert time.perf_counter() - t0 < 2.0
 
 
