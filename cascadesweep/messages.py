@@ -32,7 +32,9 @@ def format_warning_line(
 
     For :data:`warnings.formatwarning` in the command line's entry point.
     """
-    text = " ".join(str(message).split())
+    from cascadesweep.credentials import redact
+
+    text = redact(" ".join(str(message).split()))
     return f"warning: {text} ({category.__name__})\n"
 
 

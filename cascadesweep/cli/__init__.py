@@ -18,6 +18,7 @@ import typer
 from cascadesweep.cli import aggregate, report, simulate, sweep, tracks  # noqa: F401
 from cascadesweep.cli._app import STATE, app, tracks_app
 from cascadesweep.cli._base import show_usage_error
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError
 from cascadesweep.messages import one_line_warnings
 
@@ -32,7 +33,7 @@ def main() -> None:
     except CascadesweepError as exc:
         if STATE["debug"]:
             raise
-        typer.secho(f"error: {exc}", err=True, fg=typer.colors.RED)
+        typer.secho(f"error: {redact(str(exc))}", err=True, fg=typer.colors.RED)
         sys.exit(2)
     except typer.Abort:
         sys.exit("Aborted.")

@@ -17,6 +17,7 @@ from cascadesweep.cli._options import (
     WINDOW,
     WORKERS,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.messages import name_some
 from cascadesweep.params import Selection
 
@@ -45,7 +46,8 @@ def sweep_validate(
         + (f"{len(cfg.variants)} variants x " if cfg.multi_variant else "")
         + f"{len(cfg.grid.L)} L x {len(cfg.grid.eta)} eta x "
         f"{len(cfg.grid.thresholds)} thresholds, {len(specs)} runs planned "
-        f"({cfg.model.steps} recorded steps each); store {cfg.store}; tracking {cfg.tracking_uri}"
+        f"({cfg.model.steps} recorded steps each); store {redact(cfg.store)}; "
+        f"tracking {redact(cfg.tracking_uri)}"
     )
 
 
@@ -113,7 +115,7 @@ def sweep_status(
     cells = summarize_cells(cfg, specs, summaries)
     targets = cfg.grid.targets()
     sel = cfg.analysis.selection.value
-    typer.echo(f"sweep {cfg.name}  store {cfg.store}  selection {sel}")
+    typer.echo(f"sweep {cfg.name}  store {redact(cfg.store)}  selection {sel}")
     header = f"{'L':>6} {'eta':>8} {'rule':>10} {'phi_th':>8} {'runs':>11} {'avalanches':>12}"
     if sel != "all":
         header += f" {sel:>10} {'window':>7}"

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.finite_size import CellAnalysis, aggregate_catalogue
+from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.locations import is_url
@@ -316,7 +317,7 @@ def _aggregate_catalogue(
     """Every variant's cells from the whole catalogue in memory (``method="catalogue"``)."""
     avalanches, per_run = store.load_catalogue()
     n_runs = int(per_run.sizes.get("run", 0))
-    say(f"aggregate {cfg.name}: {n_runs} complete runs from {cfg.store}")
+    say(f"aggregate {cfg.name}: {n_runs} complete runs from {redact(cfg.store)}")
     variants: list[str | None] = [v.value for v in cfg.variants] if cfg.multi_variant else [None]
     if not cfg.multi_variant and "variant" in avalanches.variables:
         # A store may hold runs of other sweeps (shared stores): keep this sweep's variant.

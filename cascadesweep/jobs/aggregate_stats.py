@@ -18,6 +18,7 @@ from typing import Any
 from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
 from cascadesweep.analysis.finite_size import CellAnalysis
 from cascadesweep.analysis.selection import Selection
+from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
 
@@ -57,7 +58,7 @@ def aggregate_store(
         raise StoreError(f"no complete runs in {store.url}")
     where = "this process" if client is None else "the Dask workers"
     say(
-        f"aggregate {cfg.name}: {len(summaries)} complete runs from {cfg.store} "
+        f"aggregate {cfg.name}: {len(summaries)} complete runs from {redact(cfg.store)} "
         f"(per-run statistics on {where})"
     )
     prune_cache(store, set(summaries), say)

@@ -49,6 +49,7 @@ from cascadesweep.analysis.turning import (
     order_parameter_table,
     turning_angle_density,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
@@ -605,7 +606,7 @@ def build_report(
         "",
         f"{cfg.description}".strip(),
         "",
-        f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
+        f"Store `{redact(cfg.store)}`: {len(keys)} complete runs, {n_av} avalanches.",
         "",
     ]
     rule = cfg.grid.thresholds[0].label

@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 
 __all__ = [
@@ -288,7 +289,7 @@ def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
         got = ""
         if "input" in err and not isinstance(err["input"], dict | list) and "(got " not in msg:
             got = f" (got {err['input']!r})"
-        line = f"{loc}: {msg}{got}"
+        line = redact(f"{loc}: {msg}{got}")
         if line not in seen:
             seen.add(line)
             lines.append(line)

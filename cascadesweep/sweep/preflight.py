@@ -27,7 +27,6 @@ later. One that answers and refuses the credentials is bad input.
 
 from __future__ import annotations
 
-import re
 import shutil
 import socket
 import subprocess
@@ -35,6 +34,7 @@ import tempfile
 from pathlib import Path
 from urllib.parse import urlsplit
 
+from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url
 from cascadesweep.preflight import check_output_file, check_output_location
@@ -48,7 +48,6 @@ __all__ = [
     "check_submit_ready",
     "check_tracking",
     "check_tracking_database",
-    "redact",
 ]
 
 #: URI schemes of SQLAlchemy databases MLflow can track to directly.
@@ -142,11 +141,6 @@ def check_cluster(cfg: SweepConfig, *, force: bool = False, timeout: float = 30.
     if settings.kind is ClusterKind.PBS:
         return _check_pbs(settings, timeout)
     return []
-
-
-def redact(uri: str) -> str:
-    """``uri`` with any password replaced by ``***``."""
-    return re.sub(r"(://[^:/@]+:)[^@]*@", r"\1***@", uri)
 
 
 def check_store(cfg: SweepConfig) -> list[str]:

@@ -29,6 +29,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, StoreError
 from cascadesweep.model import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
@@ -251,7 +252,7 @@ def run_sweep(
     missing = [s for s in specs if s.key not in summaries]
     say(
         f"sweep {cfg.name}: {len(specs)} runs planned, {report.already_done} already in "
-        f"{cfg.store}, submitting {len(missing)}"
+        f"{redact(cfg.store)}, submitting {len(missing)}"
     )
     bar = _progress(len(specs), report.already_done, cfg.name, progress)
     report.avalanches = sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries)
@@ -274,7 +275,7 @@ def run_sweep(
                     # not share the store (e.g. memory://, or a path only a worker sees).
                     report.failed[spec.key] = (
                         f"the worker {worker or '?'} stored run {spec.key} but this client "
-                        f"cannot see it in {cfg.store}: the workers do not share the store"
+                        f"cannot see it in {redact(cfg.store)}: the workers do not share the store"
                     )
                     say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not in the store")
                 else:
@@ -319,7 +320,7 @@ def run_sweep(
         report.tracking_error = tracking.error
         report.wall_seconds = time.perf_counter() - t0
         raise SweepInterrupted(
-            f"interrupted: {stored} of {planned} runs are stored in {cfg.store}; "
+            f"interrupted: {stored} of {planned} runs are stored in {redact(cfg.store)}; "
             "submit the same file again to resume",
             report,
         ) from None
@@ -420,7 +421,7 @@ def submit_sweep(
         of = f" of {len(report.planned_keys)}" if report.planned_keys else ""
         raise SweepInterrupted(
             f"interrupted after {process_seconds():.1f} s: {report.stored}{of} runs are "
-            f"stored in {cfg.store}; submit the same file again to resume",
+            f"stored in {redact(cfg.store)}; submit the same file again to resume",
             report,
         )
     return report

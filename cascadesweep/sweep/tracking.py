@@ -54,6 +54,7 @@ by the next ``submit`` or ``track``.
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import tempfile
@@ -64,6 +65,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cascadesweep.credentials import redact, split_userinfo
 from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.outage import (
@@ -111,13 +113,19 @@ def check_tracking(uri: str, timeout: float = 3.0) -> None:
     directory. Other schemes (databricks, ...) are not probed.
     """
     if is_http(uri):
-        url = uri.rstrip("/") + "/health"
+        bare, auth = split_userinfo(uri)  # user:password@ is basic auth, not part of the host
+        request = urllib.request.Request(bare.rstrip("/") + "/health")
+        if auth is not None:
+            token = base64.b64encode(f"{auth[0]}:{auth[1]}".encode()).decode()
+            request.add_header("Authorization", f"Basic {token}")
         try:
-            with urllib.request.urlopen(url, timeout=timeout) as resp:
+            with urllib.request.urlopen(request, timeout=timeout) as resp:
                 if resp.status != 200:
-                    raise TrackingUnavailable(f"{url} answered HTTP {resp.status}")
+                    raise TrackingUnavailable(f"{redact(uri)} answered HTTP {resp.status}")
         except (urllib.error.URLError, OSError, ValueError) as exc:
-            raise TrackingUnavailable(f"tracking server {uri} is unreachable: {exc}") from None
+            raise TrackingUnavailable(
+                f"tracking server {redact(uri)} is unreachable: {redact(str(exc))}"
+            ) from None
     elif uri.startswith("sqlite:///"):
         path = Path(uri[len("sqlite:///") :])
         parent = path.parent
@@ -249,7 +257,7 @@ def get_sweep_run_id(
             **provenance_tags(),
             TAG_SWEEP: cfg.name,
             TAG_ROLE: ROLE_SWEEP,
-            TAG_STORE: cfg.store,
+            TAG_STORE: redact(cfg.store),
         },
     )
     run_id = str(run.info.run_id)
@@ -289,8 +297,8 @@ def log_batch(
     return client.log_batch(
         run_id,
         metrics=[Metric(k, float(v), now, step) for k, v in (metrics or {}).items()],
-        params=[Param(k, str(v)) for k, v in (params or {}).items()],
-        tags=[RunTag(k, str(v)) for k, v in (tags or {}).items()],
+        params=[Param(k, redact(str(v))) for k, v in (params or {}).items()],
+        tags=[RunTag(k, redact(str(v))) for k, v in (tags or {}).items()],
         synchronous=synchronous,
     )
 
@@ -357,7 +365,7 @@ def upsert_child_run(
     if found is None:
         # every tag at creation: a run cut off by an outage right after it was created
         # still says which cell it is (and `sync` finds and completes it)
-        born = {**{k: str(v) for k, v in (tags or {}).items()}, **ident}
+        born = {**{k: redact(str(v)) for k, v in (tags or {}).items()}, **ident}
         run = client.create_run(experiment_id, run_name=run_name or key, tags=born)
         run_id = str(run.info.run_id)
         latest: dict[str, float] = {}
@@ -385,10 +393,10 @@ def upsert_child_run(
 
 
 def log_text_artifact(client: Any, run_id: str, name: str, text: str, path: str = "") -> None:
-    """Write ``text`` as the artifact ``path/name`` of a run."""
+    """Write ``text``, credentials redacted, as the artifact ``path/name`` of a run."""
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / name
-        file.write_text(text)
+        file.write_text(redact(text))
         client.log_artifact(run_id, str(file), artifact_path=path or None)
 
 
@@ -423,7 +431,7 @@ class SweepTracker:
         self._failed = False
 
     def _fail(self, exc: BaseException) -> None:
-        self.error = f"{type(exc).__name__}: {exc}"
+        self.error = redact(f"{type(exc).__name__}: {exc}")
         self.enabled = False
         self._failed = True
         self.echo(

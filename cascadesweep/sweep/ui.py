@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
+from cascadesweep.credentials import redact
 from cascadesweep.sweep.config import SweepConfig
 
 __all__ = [
@@ -158,7 +159,7 @@ def run_ui(
     url = runs_url(base, exp_id, view)
     note = "" if exp_id is not None else " (nothing tracked yet: submit first)"
     if cmd is None:
-        echo(f"runs of {cfg.name} on {cfg.tracking_uri}: {url}{note}")
+        echo(f"runs of {cfg.name} on {redact(cfg.tracking_uri)}: {redact(url)}{note}")
         if open_browser:
             webbrowser.open(url)
         return 0

@@ -28,6 +28,7 @@ LAYER_OF_TOP = {
     "choices": "core",
     "provenance": "core",
     "messages": "core",
+    "credentials": "core",
     "kernels": "kernels",
     "params": "model",
     "model": "model",

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from cascadesweep.credentials import redact
 from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
 from cascadesweep.sweep.preflight import (
     PreflightError,
@@ -16,7 +17,6 @@ from cascadesweep.sweep.preflight import (
     check_store,
     check_submit_ready,
     check_tracking_database,
-    redact,
 )
 
 BASE = {
