@@ -81,7 +81,7 @@ def sweep_submit(
         typer.secho(str(exc), err=True, fg=typer.colors.YELLOW)
         if exc.report.tracking_error:
             typer.secho(f"tracking gave up; {hint}", err=True, fg=typer.colors.YELLOW)
-        raise typer.Exit(130) from None
+        raise typer.Exit(128 + exc.report.signum) from None  # 130 for Ctrl-C, 143 for SIGTERM
     typer.echo(
         f"sweep {cfg.name}: {report.stored}/{report.planned} runs stored "
         f"({len(report.computed)} computed now), {report.avalanches} avalanches, "

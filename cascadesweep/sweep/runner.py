@@ -10,8 +10,10 @@ logs each (L, eta) group's cells to MLflow when the group completes, plans
 more seeds for cells with a target number of avalanches, and finally brings
 the tracking up to date with the store.
 
-Ctrl-C cancels the pending tasks and leaves the store consistent: complete
-runs are complete, half-written ones are invisible temporaries. Submitting
+Ctrl-C (or SIGTERM, as a batch system or ``kill`` sends it) cancels the
+pending tasks and leaves the store consistent: complete runs are complete,
+half-written ones are invisible temporaries, and the leases of workers killed
+on the way out are removed. Submitting
 the same file again resumes; nothing complete is recomputed. Under
 :func:`interrupt_guard` a second Ctrl-C while stopping prints a note instead
 of cutting the clean-up short; :func:`count_stored` counts what the store
@@ -77,6 +79,8 @@ class SweepReport:
     #: runs of ``planned_keys`` the store holds, counted after the cluster closed
     #: (:func:`submit_sweep`; what ``status`` shows)
     stored: int = 0
+    #: the signal that interrupted the submission (SIGINT for Ctrl-C, or SIGTERM)
+    signum: int = int(signal.SIGINT)
 
     @property
     def done(self) -> int:
@@ -407,7 +411,7 @@ def submit_sweep(
     from cascadesweep.sweep.cluster import open_client
 
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    with interrupt_guard(say):
+    with interrupt_guard(say) as received:
         try:
             with open_client(cfg, echo=say) as client:
                 report = run_sweep(cfg, client, progress=progress, verify=verify, echo=say)
@@ -418,9 +422,14 @@ def submit_sweep(
     keys = report.planned_keys or None
     report.stored = count_stored(cfg, keys)
     if report.interrupted:
+        report.signum = received[0] if received else int(signal.SIGINT)
+        store = RunStore(cfg.store, cfg.store_options)
+        if store.exists():  # leases of the workers the cluster's closing killed
+            store.clean_temporaries(older_than_s=STALE_TEMPORARY_S)
+        by = "" if report.signum == signal.SIGINT else f" by {signal.Signals(report.signum).name}"
         of = f" of {len(report.planned_keys)}" if report.planned_keys else ""
         raise SweepInterrupted(
-            f"interrupted after {process_seconds():.1f} s: {report.stored}{of} runs are "
+            f"interrupted{by} after {process_seconds():.1f} s: {report.stored}{of} runs are "
             f"stored in {redact(cfg.store)}; submit the same file again to resume",
             report,
         )
@@ -442,15 +451,18 @@ def count_stored(cfg: SweepConfig, keys: set[str] | None = None) -> int:
 
 
 @contextlib.contextmanager
-def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[None]:
-    """First Ctrl-C: ``KeyboardInterrupt`` as usual; further ones while stopping: a note.
+def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[int]]:
+    """First Ctrl-C or SIGTERM: ``KeyboardInterrupt``; further ones while stopping: a note.
 
     Wrap the whole submission (the sweep and the cluster's closing) so a
-    second Ctrl-C cannot cut the clean-up short and leave workers behind.
-    Outside the main thread this does nothing.
+    second signal cannot cut the clean-up short and leave workers behind.
+    SIGTERM (``kill PID``, a batch system's time limit) is handled as Ctrl-C
+    is. Yields a list that receives the first signal's number. Outside the
+    main thread this does nothing.
     """
+    received: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield received
         return
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
     stopping = False
@@ -464,13 +476,15 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[None]
             )
             return
         stopping = True
+        received.append(signum)
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield received
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def track_sweep(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> SweepTracker:

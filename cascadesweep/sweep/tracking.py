@@ -149,8 +149,41 @@ def tracking_client(uri: str) -> Any:
     if is_http(uri):
         bound_http_requests()
     if uri.startswith("sqlite:///"):
-        Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+        create_sqlite_once(Path(uri[len("sqlite:///") :]))
     return MlflowClient(tracking_uri=uri)
+
+
+def create_sqlite_once(db: Path) -> None:
+    """Create and migrate a fresh SQLite tracking database once, atomically, under a file lock.
+
+    MLflow creates its tables and then runs its migrations in separate
+    transactions when it first opens an empty file: two clients starting at
+    once (two ``submit``), or a disk that fills up in between, left a
+    half-migrated database. Here the database is built in a temporary file
+    beside it while ``<db>.lock`` is held and renamed into place when
+    complete; a second client waits for the lock and finds it ready, a failed
+    build leaves no database behind (the next client builds it again).
+    """
+    import fcntl
+
+    if db.is_file() and db.stat().st_size > 0:
+        return
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if db.is_file() and db.stat().st_size > 0:
+            return  # another client built it while this one waited
+        from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+        # a new name each time: MLflow caches an engine per URI, a failed one included
+        tmp = db.with_name(f".{db.name}.{os.getpid()}-{time.time_ns()}.building")
+        try:
+            store = SqlAlchemyStore(f"sqlite:///{tmp}", (db.parent / "mlartifacts").as_uri())
+            store.engine.dispose()
+            os.replace(tmp, db)
+        finally:
+            for leftover in (tmp, tmp.with_name(tmp.name + "-journal")):
+                leftover.unlink(missing_ok=True)
 
 
 def artifact_root(cfg: SweepConfig) -> str | None:
