@@ -94,8 +94,8 @@ def _create_exclusive(path: Path, content: str, scratch: Path) -> bool:
     a waiter never reads a lease that exists but is still empty.
     """
     tmp = scratch / f"lease-new-{uuid.uuid4().hex}"
-    tmp.write_text(content)
     try:
+        tmp.write_text(content)  # inside the try: a full disk must not leave it behind
         os.link(tmp, path)
         return True
     except FileExistsError:

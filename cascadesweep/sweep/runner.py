@@ -89,6 +89,12 @@ class SweepReport:
 
 #: Seconds between looks at a run that another client's worker is computing.
 LEASE_POLL_S = 2.0
+#: Seconds to wait before each further attempt at writing a simulated run (a full disk, ...).
+WRITE_RETRY_S = (1.0, 3.0)
+#: Runs simulated by this worker process that could not be written, kept (run key ->
+#: catalogue, at most :data:`UNWRITTEN_MAX`) so that a later task retries only the write.
+_UNWRITTEN: dict[str, Any] = {}
+UNWRITTEN_MAX = 64
 #: Temporaries older than this at submit are a killed writer's (a write takes seconds).
 STALE_TEMPORARY_S = 3600.0
 
@@ -103,7 +109,12 @@ def execute_run(
     """Worker task: simulate one run and store it; return its summary.
 
     A run found complete in the store is not recomputed (a duplicate or
-    resubmitted task); ``computed`` in the result says which happened. The
+    resubmitted task); ``computed`` in the result says which happened. A run
+    that cannot be written (a full disk, a store gone read-only) is not
+    simulated again: the write is retried (:data:`WRITE_RETRY_S`), and when it
+    still fails the result is ``{"computed": True, "write_error": ...}`` (no
+    exception, so no worker traceback and no Dask retry re-simulating it) and
+    the catalogue stays in this worker's memory for the next submission. The
     computation is claimed with a lease in the store (:meth:`RunStore.claim`),
     so a second client submitting the same sweep waits for the first's run
     instead of computing it again; a dead holder's lease is taken over.
@@ -127,13 +138,39 @@ def execute_run(
             break
         time.sleep(LEASE_POLL_S)
     try:
-        ds = simulate(
-            params, run_key=key, chunk_steps=chunk_steps, progress=lambda done, total: lease.renew()
-        )
-        marker = store.write_run(key, ds)
+        ds = _UNWRITTEN.pop(key, None)
+        rewritten = ds is not None
+        if ds is None:
+            ds = simulate(
+                params,
+                run_key=key,
+                chunk_steps=chunk_steps,
+                progress=lambda done, total: lease.renew(),
+            )
+        written = _write_or_keep(store, key, ds, lease)
+        if isinstance(written, str):
+            return {"computed": True, "write_error": written, "worker": _worker_address()}
     finally:
         lease.release()
-    return {**marker["summary"], "computed": True, "worker": _worker_address()}
+    summary = {**written["summary"], "computed": True, "worker": _worker_address()}
+    return {**summary, "rewritten": True} if rewritten else summary
+
+
+def _write_or_keep(store: RunStore, key: str, ds: Any, lease: Any) -> dict[str, Any] | str:
+    """The run's marker, or the last write error (the run then kept in :data:`_UNWRITTEN`)."""
+    for wait in WRITE_RETRY_S:
+        try:
+            return store.write_run(key, ds)
+        except StoreError:
+            lease.renew()
+            time.sleep(wait)
+    try:
+        return store.write_run(key, ds)
+    except StoreError as exc:
+        if len(_UNWRITTEN) < UNWRITTEN_MAX:
+            _UNWRITTEN[key] = ds
+        attempts = len(WRITE_RETRY_S) + 1
+        return f"{exc} ({attempts} attempts; the simulated run is kept in memory)"
 
 
 def _worker_address() -> str:
@@ -274,7 +311,12 @@ def run_sweep(
             else:
                 computed = result.pop("computed", True)
                 worker = str(result.pop("worker", ""))
-                if store.read_marker(spec.key) is None:
+                result.pop("rewritten", None)
+                if "write_error" in result:  # simulated, not stored: one line, no traceback
+                    report.failed[spec.key] = str(result["write_error"])
+                    say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not stored: "
+                        f"{result['write_error']}")  # fmt: skip
+                elif store.read_marker(spec.key) is None:
                     # The worker says stored, the client's store does not have it: they do
                     # not share the store (e.g. memory://, or a path only a worker sees).
                     report.failed[spec.key] = (
