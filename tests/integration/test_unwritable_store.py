@@ -43,12 +43,14 @@ import json, resource, sys
 from cascadesweep.sweep import runner
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
+from cascadesweep.sweep.store import RunStore
 
 cfg = load_sweep(sys.argv[1])
+RunStore(cfg.store).ensure(sweep=cfg.name)  # what the submitting client does
 specs = plan_runs(cfg)
 runner.WRITE_RETRY_S = (0.2, 0.2)
 run = lambda s: runner.execute_run(s.params, s.key, cfg.store, cfg.chunk_steps)
-run(specs[0])  # compiles the kernels and creates the store, without a limit
+run(specs[0])  # compiles the kernels, without a limit
 soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
 resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), hard))
 failed = run(specs[1])
