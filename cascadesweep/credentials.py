@@ -15,11 +15,13 @@ into a URI are in ``docs/credentials.md``.
 
 from __future__ import annotations
 
+import base64
+import os
 import re
 from typing import Any
 from urllib.parse import unquote, urlsplit, urlunsplit
 
-__all__ = ["MASK", "redact", "redact_data", "split_userinfo"]
+__all__ = ["MASK", "http_auth", "redact", "redact_data", "split_userinfo"]
 
 MASK = "***"
 
@@ -76,3 +78,37 @@ def split_userinfo(uri: str) -> tuple[str, tuple[str, str] | None]:
     user, _, password = userinfo.partition(":")
     bare = urlunsplit((parts.scheme, host, parts.path, parts.query, parts.fragment))
     return bare, (unquote(user), unquote(password))
+
+
+def http_auth(uri: str) -> tuple[str, dict[str, str]]:
+    """``(uri without user:password@, headers)`` to reach an http(s) server as MLflow does.
+
+    The credentials come from the URI's ``user:password@``, else from the
+    environment variables MLflow's client reads (``MLFLOW_TRACKING_TOKEN``, a
+    bearer token; ``MLFLOW_TRACKING_USERNAME`` and ``MLFLOW_TRACKING_PASSWORD``),
+    else from ``~/.netrc`` (which MLflow's HTTP library reads too).
+    """
+    bare, userinfo = split_userinfo(uri)
+    if userinfo is None and os.environ.get("MLFLOW_TRACKING_TOKEN"):
+        return bare, {"Authorization": f"Bearer {os.environ['MLFLOW_TRACKING_TOKEN']}"}
+    if userinfo is None and os.environ.get("MLFLOW_TRACKING_USERNAME"):
+        userinfo = (
+            os.environ["MLFLOW_TRACKING_USERNAME"],
+            os.environ.get("MLFLOW_TRACKING_PASSWORD", ""),
+        )
+    if userinfo is None:
+        userinfo = _netrc_login(urlsplit(bare).hostname or "")
+    if userinfo is None:
+        return bare, {}
+    token = base64.b64encode(f"{userinfo[0]}:{userinfo[1]}".encode()).decode()
+    return bare, {"Authorization": f"Basic {token}"}
+
+
+def _netrc_login(host: str) -> tuple[str, str] | None:
+    import netrc
+
+    try:
+        found = netrc.netrc(os.environ.get("NETRC")).authenticators(host)
+    except (OSError, netrc.NetrcParseError):
+        return None
+    return (found[0], found[2] or "") if found else None

@@ -54,7 +54,6 @@ by the next ``submit`` or ``track``.
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import tempfile
@@ -65,7 +64,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cascadesweep.credentials import redact, split_userinfo
+from cascadesweep.credentials import http_auth, redact
 from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.outage import (
@@ -113,11 +112,8 @@ def check_tracking(uri: str, timeout: float = 3.0) -> None:
     directory. Other schemes (databricks, ...) are not probed.
     """
     if is_http(uri):
-        bare, auth = split_userinfo(uri)  # user:password@ is basic auth, not part of the host
-        request = urllib.request.Request(bare.rstrip("/") + "/health")
-        if auth is not None:
-            token = base64.b64encode(f"{auth[0]}:{auth[1]}".encode()).decode()
-            request.add_header("Authorization", f"Basic {token}")
+        bare, headers = http_auth(uri)  # user:password@ is basic auth, not part of the host
+        request = urllib.request.Request(bare.rstrip("/") + "/health", headers=headers)
         try:
             with urllib.request.urlopen(request, timeout=timeout) as resp:
                 if resp.status != 200:

@@ -210,3 +210,26 @@ def test_schema_errors_print_no_password(uri: str, field: str, tmp_path: Path) -
         assert tb is None and code == 2, out
         assert field in out and "tracking.uri" in out
         assert SECRET not in out
+
+
+def test_the_probe_takes_mlflows_environment_variables(basic_auth_server, monkeypatch) -> None:
+    port, seen = basic_auth_server
+    monkeypatch.setenv("MLFLOW_TRACKING_USERNAME", "alice")
+    monkeypatch.setenv("MLFLOW_TRACKING_PASSWORD", SECRET)
+    check_tracking(f"http://127.0.0.1:{port}")
+    assert seen == ["Basic " + base64.b64encode(f"alice:{SECRET}".encode()).decode()]
+
+
+def test_the_probe_takes_a_netrc(basic_auth_server, monkeypatch, tmp_path: Path) -> None:
+    port, seen = basic_auth_server
+    netrc = tmp_path / "netrc"
+    netrc.write_text(f"machine 127.0.0.1 login alice password {SECRET}\n")
+    netrc.chmod(0o600)
+    monkeypatch.delenv("MLFLOW_TRACKING_USERNAME", raising=False)
+    monkeypatch.delenv("MLFLOW_TRACKING_TOKEN", raising=False)
+    monkeypatch.setenv("NETRC", str(netrc))
+    check_tracking(f"http://127.0.0.1:{port}")
+    assert len(seen) == 1 and seen[0].startswith("Basic ")
+    monkeypatch.setenv("NETRC", str(tmp_path / "none"))
+    with pytest.raises(TrackingUnavailable, match="401"):
+        check_tracking(f"http://127.0.0.1:{port}")
