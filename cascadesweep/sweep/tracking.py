@@ -64,7 +64,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cascadesweep.credentials import http_auth, redact
+from cascadesweep.credentials import http_auth, redact, split_userinfo
 from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.outage import (
@@ -144,6 +144,9 @@ def tracking_client(uri: str) -> Any:
         logging.getLogger(name).setLevel(logging.WARNING)
     if is_http(uri):
         bound_http_requests()
+        if split_userinfo(uri)[1] is not None:
+            # MLflow prints "View run ... at: <tracking URI>/#/..." to stdout, password included
+            os.environ["MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT"] = "true"
     if uri.startswith("sqlite:///"):
         create_sqlite_once(Path(uri[len("sqlite:///") :]))
     return MlflowClient(tracking_uri=uri)
