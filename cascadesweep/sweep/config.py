@@ -561,12 +561,9 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
         data["store"] = _resolve_location(data["store"], base, "store", problems)
     cluster = data.get("cluster")
     if isinstance(cluster, dict) and isinstance(cluster.get("security"), dict):
-        security = {
-            k: _resolve_location(v, base, f"cluster.security.{k}", problems)
-            if k.startswith("tls_")
-            else v
-            for k, v in cluster["security"].items()
-        }
+        security = dict(cluster["security"])
+        for k in [k for k in security if k.startswith("tls_")]:
+            security[k] = _resolve_location(security[k], base, f"cluster.security.{k}", problems)
         data["cluster"] = {**cluster, "security": security}
     tracking = data.get("tracking")
     if isinstance(tracking, dict) and isinstance(tracking.get("uri"), str):
