@@ -12,6 +12,7 @@ selection, D, tau_s, z, tau_t, m, runs done, avalanches).
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
@@ -62,13 +63,18 @@ def ui_command(cfg: SweepConfig, port: int = 5000) -> list[str] | None:
     """The ``mlflow server`` command serving a sweep's local tracking store on 127.0.0.1.
 
     Returns ``None`` when the tracking URI is already a server (nothing to start).
+    A URI with a password is left out of the command (which every user sees in
+    ``ps``): :func:`serve_ui` gives it to the server in its environment
+    (``MLFLOW_BACKEND_STORE_URI``, read by ``mlflow server``).
     """
     from cascadesweep.sweep.tracking import artifact_root, is_http
 
     uri = cfg.tracking_uri
     if is_http(uri):
         return None
-    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri]
+    cmd = [sys.executable, "-m", "mlflow", "server"]
+    if redact(uri) == uri:
+        cmd += ["--backend-store-uri", uri]
     root = artifact_root(cfg)
     if root is not None:
         cmd += ["--default-artifact-root", str(Path(root.removeprefix("file://")).parent)]
@@ -111,7 +117,11 @@ def stop_process_tree(proc: Any, timeout: float = 10.0) -> None:
         proc.wait(timeout=timeout)
 
 
-def serve_ui(cmd: Sequence[str], on_ready: Callable[[Any], None] | None = None) -> int:
+def serve_ui(
+    cmd: Sequence[str],
+    on_ready: Callable[[Any], None] | None = None,
+    env: Mapping[str, str] | None = None,
+) -> int:
     """Run the MLflow server ``cmd`` until it exits, Ctrl-C, SIGTERM or SIGHUP; its exit code.
 
     ``on_ready(server)`` runs on a background thread once the server is
@@ -126,7 +136,7 @@ def serve_ui(cmd: Sequence[str], on_ready: Callable[[Any], None] | None = None) 
         raise KeyboardInterrupt
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    server = subprocess.Popen(list(cmd))
+    server = subprocess.Popen(list(cmd), env={**os.environ, **env} if env else None)
     if on_ready is not None:
         threading.Thread(target=on_ready, args=(server,), daemon=True).start()
     try:
@@ -169,4 +179,6 @@ def run_ui(
         if wait_until_serving(url, server) and open_browser:
             webbrowser.open(url)
 
-    return serve_ui(cmd, on_ready=ready)
+    hidden = "--backend-store-uri" not in cmd
+    env = {"MLFLOW_BACKEND_STORE_URI": cfg.tracking_uri} if hidden else None
+    return serve_ui(cmd, on_ready=ready, env=env)

@@ -233,3 +233,17 @@ def test_the_probe_takes_a_netrc(basic_auth_server, monkeypatch, tmp_path: Path)
     monkeypatch.setenv("NETRC", str(tmp_path / "none"))
     with pytest.raises(TrackingUnavailable, match="401"):
         check_tracking(f"http://127.0.0.1:{port}")
+
+
+def test_ui_keeps_a_database_password_off_the_server_command_line(tmp_path: Path) -> None:
+    from cascadesweep.sweep.config import parse_sweep
+    from cascadesweep.sweep.ui import ui_command
+
+    uri = f"postgresql://mlflow:{SECRET}@127.0.0.1:5432/mlflow"
+    cfg = parse_sweep(yaml.safe_dump({**_sweep(), "tracking": {"uri": uri}}), tmp_path / "s.yaml")
+    cmd = ui_command(cfg, port=5123)
+    assert cmd is not None and "--backend-store-uri" not in cmd
+    assert not any(SECRET in part for part in cmd)
+    plain = ui_command(cfg.with_overrides(tracking_uri="postgresql://mlflow@127.0.0.1/mlflow"))
+    assert plain is not None
+    assert plain[plain.index("--backend-store-uri") + 1] == "postgresql://mlflow@127.0.0.1/mlflow"
