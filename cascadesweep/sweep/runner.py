@@ -170,7 +170,7 @@ def _write_or_keep(store: RunStore, key: str, ds: Any, lease: Any) -> dict[str, 
         if len(_UNWRITTEN) < UNWRITTEN_MAX:
             _UNWRITTEN[key] = ds
         attempts = len(WRITE_RETRY_S) + 1
-        return f"{exc} ({attempts} attempts; the simulated run is kept in memory)"
+        return redact(f"{exc} ({attempts} attempts; the simulated run is kept in memory)")
 
 
 def _worker_address() -> str:
