@@ -19,6 +19,7 @@ from cascadesweep.cli._options import (
     WINDOW,
     WORKERS,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.messages import name_some
 from cascadesweep.params import Selection
 
@@ -47,7 +48,8 @@ def sweep_validate(
         + (f"{len(cfg.variants)} variants x " if cfg.multi_variant else "")
         + f"{len(cfg.grid.L)} L x {len(cfg.grid.eta)} eta x "
         f"{len(cfg.grid.thresholds)} thresholds, {len(specs)} runs planned "
-        f"({cfg.model.steps} recorded steps each); store {cfg.store}; tracking {cfg.tracking_uri}"
+        f"({cfg.model.steps} recorded steps each); store {redact(cfg.store)}; "
+        f"tracking {redact(cfg.tracking_uri)}"
     )
 
 
@@ -81,7 +83,7 @@ def sweep_submit(
         typer.secho(str(exc), err=True, fg=typer.colors.YELLOW)
         if exc.report.tracking_error:
             typer.secho(f"tracking gave up; {hint}", err=True, fg=typer.colors.YELLOW)
-        raise typer.Exit(130) from None
+        raise typer.Exit(128 + exc.report.signum) from None  # 130 for Ctrl-C, 143 for SIGTERM
     typer.echo(
         f"sweep {cfg.name}: {report.stored}/{report.planned} runs stored "
         f"({len(report.computed)} computed now), {report.avalanches} avalanches, "
@@ -96,7 +98,9 @@ def sweep_submit(
 def sweep_status(
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
-    verify: bool = typer.Option(False, "--verify", help="Also check every run's checksums."),
+    verify: bool = typer.Option(
+        False, "--verify", help="Also check every run's checksums and the statistics cache."
+    ),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
     min_active: int | None = MIN_ACTIVE,
@@ -104,6 +108,14 @@ def sweep_status(
     force: bool = FORCE,
 ) -> None:
     """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
+    from cascadesweep.analysis.problems import ProblemCode
+    from cascadesweep.analysis.stationarity import (
+        DEFAULT_BLOCKS,
+        REL_DRIFT,
+        Z_DRIFT,
+        drift_label,
+        drifting,
+    )
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
@@ -118,7 +130,7 @@ def sweep_status(
     cells = summarize_cells(cfg, specs, summaries)
     targets = cfg.grid.targets()
     sel = cfg.analysis.selection.value
-    typer.echo(f"sweep {cfg.name}  store {cfg.store}  selection {sel}")
+    typer.echo(f"sweep {cfg.name}  store {redact(cfg.store)}  selection {sel}")
     if not cfg.analysis.definition.is_default:
         d = cfg.analysis.definition
         typer.echo(
@@ -130,6 +142,7 @@ def sweep_status(
         header += f" {sel:>10} {'window':>7}"
     if cfg.multi_variant:
         header = f"{'variant':>18} " + header
+    header += f" {'drift':>9}"
     typer.echo(header + ("  target" if targets else ""))
     for c in cells:
         line = (
@@ -141,12 +154,22 @@ def sweep_status(
             line += f" {c.selected:>10} {window:>7}"
         if cfg.multi_variant:
             line = f"{c.variant or '':>18} " + line
+        line += f" {drift_label(c.drifts):>9}"
         if c.rule in targets:
             target = targets[c.rule]
             line += f"  {min(c.selected, target) * 100 // target:>3}% of {target}"
         typer.echo(line)
     done = sum(1 for s in specs if s.key in summaries)
     typer.echo(f"runs: {done}/{len(specs)} complete")
+    drifted = [c for c in cells if drifting(c.drifts)]
+    if drifted:
+        typer.echo(
+            f"{ProblemCode.DRIFTING_STATE}: {len(drifted)} cells drift over their recording "
+            f"(first to last of {DEFAULT_BLOCKS} blocks, |z| > {Z_DRIFT:g} and > {REL_DRIFT:.0%}"
+            f"): {name_some([c.cell_id for c in drifted])}; their exponents average a transient"
+        )
+    if any(not c.drifts for c in cells if c.runs_done):
+        typer.echo("drift '-': runs stored before the stationarity probe (or without leader)")
     for line in foreign_runs_report(summaries, {s.key for s in specs}):
         typer.echo(line)
     torn = store.torn_keys() if store.exists() else set()
@@ -159,7 +182,19 @@ def sweep_status(
             if not store.verify_run(k, summary=True)
         )
         typer.echo(f"checksums: {len(bad)} corrupted" + (": " + name_some(bad) if bad else ""))
-        if bad:
+        from cascadesweep.sweep.stats_cache import StatsCache
+
+        stale = StatsCache(store).check() if store.exists() else []
+        typer.echo(
+            f"statistics cache: {len(stale)} entries do not match their digests"
+            + (
+                f" (runs {name_some(sorted({k for k, _ in stale}))}; the next aggregate "
+                "recomputes them)"
+                if stale
+                else ""
+            )
+        )
+        if bad or stale:
             raise typer.Exit(1)
 
 
@@ -174,9 +209,10 @@ def sweep_export(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Write the complete runs of a sweep's store into one zip (to move or commit results)."""
+    from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import plan_runs
-    from cascadesweep.sweep.portable import ExportError, export_runs
+    from cascadesweep.sweep.portable import export_runs
     from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(file, scale)
@@ -184,8 +220,11 @@ def sweep_export(
     if not store.exists():
         raise ExportError(f"export: the sweep's store {cfg.store} does not exist (submit first)")
     summaries = store.summaries()
-    keys = [s.key for s in plan_runs(cfg, summaries) if s.key in summaries]
-    report = export_runs(store, keys, out, sweep=cfg.name, traces=traces, overwrite=overwrite)
+    specs = {s.key: s.params for s in plan_runs(cfg, summaries) if s.key in summaries}
+    keys = list(specs)
+    report = export_runs(
+        store, keys, out, sweep=cfg.name, traces=traces, overwrite=overwrite, params=specs
+    )
     typer.echo(
         f"exported {report.runs} runs of sweep {cfg.name} to {report.path} "
         f"({report.bytes / 1e6:.1f} MB{'' if traces else ', without activity traces'})"
@@ -197,19 +236,96 @@ def sweep_import(
     archive: str = typer.Argument(..., help="A zip written by `cascadesweep export`."),
     file: str = SWEEP_FILE,
     scale: str | None = SCALE,
+    store: str | None = typer.Option(
+        None, "--store", help="Import into this store instead of the sweep file's."
+    ),
+    verify_physics: bool = typer.Option(
+        False,
+        "--verify-physics",
+        help="Re-simulate the cheapest run of each (L, eta) group and compare it bit for bit; "
+        "a run that differs is refused.",
+    ),
+    verify_fraction: float | None = typer.Option(
+        None,
+        "--verify-fraction",
+        help="With --verify-physics: also re-simulate this fraction (0-1] of the runs.",
+    ),
 ) -> None:
-    """Verify an export and merge its runs into the sweep's store (missing ones only)."""
+    """Check an export run by run and merge the runs that pass into the sweep's store."""
+    from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.portable import import_runs
+    from cascadesweep.sweep.portable import VerifyPlan, import_runs
     from cascadesweep.sweep.store import RunStore
 
+    if verify_fraction is not None and not 0 < verify_fraction <= 1:
+        raise ExportError(f"--verify-fraction: {verify_fraction} is not in (0, 1]")
+    if verify_fraction is not None and not verify_physics:
+        raise ExportError(f"--verify-fraction {verify_fraction} needs --verify-physics")
     cfg = load_sweep(file, scale)
-    report = import_runs(archive, RunStore(cfg.store, cfg.store_options))
+    target = cfg.store if store is None else load_sweep_store(store)
+    verify = VerifyPlan(fraction=verify_fraction) if verify_physics else None
+    report = import_runs(
+        archive, RunStore(target, cfg.store_options if store is None else None), cfg=cfg,
+        verify=verify, echo=lambda m: typer.echo(m, err=True),
+    )  # fmt: skip
     note = f" (exported from sweep {report.sweep})" if report.sweep != cfg.name else ""
     typer.echo(
-        f"imported {len(report.added)} runs into {cfg.store}, {len(report.kept)} already "
+        f"imported {len(report.added)} runs into {target}, {len(report.kept)} already "
         f"there kept{note}; `cascadesweep submit {file}` computes what is still missing"
     )
+    for line in provenance_lines(report):
+        typer.echo(line)
+    if report.refused:
+        lines = [f"run {k} refused: {why}" for k, why in sorted(report.refused.items())]
+        raise ExportError(
+            f"import: {archive}: {len(report.refused)} run(s) refused, not written "
+            "(the others were imported):\n"
+            + "\n".join(lines[:20])
+            + (f"\n... and {len(lines) - 20} more" if len(lines) > 20 else "")
+        )
+
+
+def load_sweep_store(store: str) -> str:
+    """``--store``: a local folder (absolute) or a URL; a clear error for what it cannot be."""
+    from pathlib import Path
+
+    from cascadesweep.sweep.archive import ExportError
+    from cascadesweep.sweep.config import is_url
+
+    if is_url(store):
+        return store
+    path = Path(store).expanduser().absolute()
+    if path.exists() and not path.is_dir():
+        raise ExportError(f"--store: {store} exists and is not a folder")
+    return str(path)
+
+
+def provenance_lines(report: object) -> list[str]:
+    """What the import knows about where its runs come from (for the CLI)."""
+    from collections import Counter
+
+    from cascadesweep.sweep.portable import ImportReport
+
+    assert isinstance(report, ImportReport)
+    added = set(report.added)
+    sources = Counter(v for k, v in report.provenance.items() if k in added)
+    out = []
+    if added and not report.has_records:
+        out.append(
+            "provenance unknown: this export has no provenance records (written by an older "
+            f"cascadesweep); {sources['sweep file']} of the {len(added)} runs imported have the "
+            "sweep file's parameters for their key"
+        )
+    elif sources["unknown"]:
+        out.append(f"provenance: {sources['unknown']} runs imported without known parameters")
+    if report.verified:
+        out.append(f"re-simulated bit for bit: {len(report.verified)} runs identical")
+    if added:
+        out.append(
+            "digests prove the bytes arrived intact, not that the runs are what their keys "
+            "name; `--verify-physics` re-simulates a sample (docs/import_export.md)"
+        )
+    return out
 
 
 @app.command("sync", cls=Command)

@@ -49,10 +49,12 @@ from cascadesweep.analysis.turning import (
     order_parameter_table,
     turning_angle_density,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
+from cascadesweep.jobs.stationarity import stationarity_section
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
 
@@ -610,7 +612,7 @@ def build_report(
         "",
         f"{cfg.description}".strip(),
         "",
-        f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
+        f"Store `{redact(cfg.store)}`: {len(keys)} complete runs, {n_av} avalanches.",
         "",
         f"Avalanches: a frame is active when at least {definition.min_active} followers "
         f"turn, bursts at most {definition.merge_gap} quiet frames apart are one avalanche "
@@ -632,6 +634,11 @@ def build_report(
     )  # fmt: skip
     if conv:
         res.numbers["convergence"] = conv
+    stat = stationarity_section(
+        store, mine, keys, rules, lambda fig, name: _save(fig, out, name, res), lines, say
+    )
+    if stat:
+        res.numbers["stationarity"] = stat
     _order_section(runs, out, res, lines)
     _standard_section(by_selection.get("all"), out, res, lines)
     res.markdown = "\n".join(lines) + "\n"

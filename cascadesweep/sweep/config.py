@@ -24,6 +24,7 @@ every problem at once, each with the dotted path of its field
       max_seeds: 1000                # per (L, eta) when target_avalanches is set
     model:                           # defaults: cascadesweep.params.SimulationParams
       variant: perturbed_leader
+      position_update: current      # current: r += v0 e(t) (Eq. 1) | new: r += v0 e(t+1)
       rho: 1.0
       R: 1.0
       v0: 0.03
@@ -31,7 +32,9 @@ every problem at once, each with the dotted path of its field
       perturb_every: 250
       perturb_amplitude: null        # null = Delta ~ U[-pi, pi]
       perturbations: 40              # per run: recorded steps = perturbations * perturb_every
-      warmup: 5000
+      warmup: 5000                   # steps, or auto: chosen from the run's own stationarity
+      warmup_auto: null              #   {cap: 200000, block: 5000, window: 5} (params.WarmupAuto;
+                                     #   with a number as warmup, that is the minimum)
       sample_every: 100
       trace_frames: 1000
     analysis:
@@ -40,7 +43,7 @@ every problem at once, each with the dotted path of its field
       min_active: 1                  # active frame: >= this many turn (2+: full trace_frames)
       merge_gap: 0                   # bursts <= this many quiet frames apart: one avalanche
     store: data/quickstart.zarr      # relative to this file, or any fsspec URL
-    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; README)
+    store_options: {}                # URL stores' fsspec options (endpoint_url, ...; S3 docs)
     tracking:
       uri: null                      # null: sqlite file next to the store (see below); else
                                      #   sqlite:///FILE, file:///DIR, http(s)://HOST:PORT,
@@ -81,7 +84,7 @@ import hashlib
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal  # noqa: F401  (Literal: main's ModelSettings.warmup)
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -98,10 +101,12 @@ from pydantic import (
 from cascadesweep.analysis.definitions import trace_problem
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
-from cascadesweep.locations import is_url, local_path
+from cascadesweep.locations import is_url, resolve_location
 from cascadesweep.params import (
+    PositionUpdate,
     SimulationParams,
     Variant,
+    WarmupAuto,
     absolute_label,
     factor_label,
 )
@@ -223,8 +228,8 @@ class Grid(_Strict):
             return value
         if not value:
             raise ValueError("the seed list is empty")
-        if any(s < 0 for s in value):
-            raise ValueError(f"seeds must be non-negative (got {value})")
+        if any(not 0 <= s < 2**63 for s in value):
+            raise ValueError(f"seeds must lie in [0, 2**63) (got {value})")
         if len(set(value)) != len(value):
             raise ValueError(f"duplicate seeds in {value}")
         return value
@@ -288,6 +293,7 @@ class ModelSettings(_Strict):
     """
 
     variant: Variant = _like("variant")
+    position_update: PositionUpdate = _like("position_update")
     rho: StrictFloat = _like("rho")
     R: StrictFloat = _like("R")
     v0: StrictFloat = _like("v0")
@@ -295,9 +301,20 @@ class ModelSettings(_Strict):
     perturb_every: StrictInt = _like("perturb_every")
     perturb_amplitude: StrictFloat | None = _like("perturb_amplitude")
     perturbations: StrictInt = Field(default=40, ge=1, description="leader perturbations per run")
-    warmup: StrictInt = _like("warmup")
+    warmup: StrictInt | Literal["auto"] = Field(
+        default=_SIM["warmup"].default,
+        description="steps before recording, or auto (chosen from the run's stationarity)",
+    )
+    warmup_auto: WarmupAuto | None = _like("warmup_auto")
     sample_every: StrictInt = _like("sample_every")
     trace_frames: StrictInt = _like("trace_frames")
+
+    @field_validator("warmup", mode="after")
+    @classmethod
+    def _warmup(cls, value: int | str) -> int | str:
+        if isinstance(value, int) and not 0 <= value <= 10**12:
+            raise ValueError(f"warmup must be auto or a step count in [0, 10^12], got {value}")
+        return value
 
     @property
     def steps(self) -> int:
@@ -510,11 +527,13 @@ class SweepConfig(_Strict):
             R=m.R,
             v0=m.v0,
             variant=Variant(variant) if variant is not None else self.variants[0],
+            position_update=m.position_update,
             leader_weight=m.leader_weight,
             perturb_every=m.perturb_every,
             perturb_amplitude=m.perturb_amplitude,
             steps=m.steps,
-            warmup=m.warmup,
+            warmup=0 if m.warmup == "auto" else m.warmup,
+            warmup_auto=m.warmup_auto or WarmupAuto() if m.warmup == "auto" else m.warmup_auto,
             thresholds=tuple(absolute),
             threshold_factors=tuple(factors),
             seed=seed,
@@ -533,15 +552,14 @@ class SweepConfig(_Strict):
         return out
 
 
-def _resolve_location(value: Any, base: Path | None) -> Any:
-    if not isinstance(value, str) or not value:
+def _resolve_location(value: Any, base: Path | None, field: str, problems: list[str]) -> Any:
+    if not isinstance(value, str):
         return value
-    if is_url(value):
+    try:
+        return resolve_location(value, base)
+    except InputError as exc:
+        problems.append(f"{field}: {exc} (got {value[:200]!r})")
         return value
-    path = Path(local_path(value)).expanduser()
-    if not path.is_absolute():
-        path = (base or Path.cwd()) / path
-    return str(path.resolve())
 
 
 def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfig:
@@ -555,26 +573,25 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
         )
     data = dict(data)
     base = source.parent if source is not None else None
+    problems: list[str] = []
     if "store" in data:
-        data["store"] = _resolve_location(data["store"], base)
+        data["store"] = _resolve_location(data["store"], base, "store", problems)
     cluster = data.get("cluster")
     if isinstance(cluster, dict) and isinstance(cluster.get("security"), dict):
-        security = {
-            k: _resolve_location(v, base) if k.startswith("tls_") else v
-            for k, v in cluster["security"].items()
-        }
+        security = dict(cluster["security"])
+        for k in [k for k in security if k.startswith("tls_")]:
+            security[k] = _resolve_location(security[k], base, f"cluster.security.{k}", problems)
         data["cluster"] = {**cluster, "security": security}
     tracking = data.get("tracking")
     if isinstance(tracking, dict) and isinstance(tracking.get("uri"), str):
         uri = tracking["uri"]
         if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
             # sqlite:///relative.db is relative to the sweep file, like the store
-            rel = uri[len("sqlite:///") :]
-            tracking = {**tracking, "uri": f"sqlite:///{_resolve_location(rel, base)}"}
-            data["tracking"] = tracking
+            rel = _resolve_location(uri[len("sqlite:///") :], base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": f"sqlite:///{rel}"}
         elif uri.startswith(("./", "../", "~")):
-            data["tracking"] = {**tracking, "uri": _resolve_location(uri, base)}
-    problems: list[str] = []
+            uri = _resolve_location(uri, base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": uri}
     cfg: SweepConfig | None = None
     try:
         cfg = SweepConfig.model_validate(data)

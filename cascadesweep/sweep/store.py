@@ -60,7 +60,12 @@ import fsspec
 import numpy as np
 import xarray as xr
 
-from cascadesweep.catalogue import concat_catalogues, stack_runs, upgrade_catalogue
+from cascadesweep.catalogue import (
+    concat_catalogues,
+    stack_runs,
+    upgrade_catalogue,
+    without_implicit_indexes,
+)
 from cascadesweep.errors import StoreError
 from cascadesweep.sweep.config import is_url
 from cascadesweep.sweep.files import (
@@ -70,9 +75,12 @@ from cascadesweep.sweep.files import (
     fsync_dir,
     fsync_tree,
     json_scalar,
+    resolve_inside,
+    safe_relative,
 )
-from cascadesweep.sweep.lease import LEASE_TTL_S, Lease, claim_lease, lease_is_stale
-from cascadesweep.sweep.summary import TIMING_FIELDS, RunSummary, run_summary, summary_digest
+from cascadesweep.sweep.lease import LEASE_TTL_S, Lease, claim_lease, clean_trash, lease_is_stale
+from cascadesweep.sweep.run_meta import is_store_key, marker_problems
+from cascadesweep.sweep.summary import RunSummary, run_summary, same_summary, summary_digest
 
 MARKER_ATTR = "cascadesweep_complete"
 MARKER_FORMAT = 2
@@ -271,8 +279,9 @@ class RunStore:
         summary = marker.get("summary")
         if not isinstance(summary, dict):
             return None
-        # Format 1 (schema-1 stores) had no summary digest; its runs stay readable.
-        if marker.get("format", 1) >= 2 and marker.get("summary_sha256") != summary_digest(summary):
+        # Format 1 (schema-1 stores) had no summary digest; its runs stay readable. Format 2:
+        # the types and ranges of run_meta (a poisoned marker makes its run invisible).
+        if marker.get("format", 1) >= 2 and marker_problems(key, marker, run_key=False):
             return None
         files = marker.get("files")
         if not isinstance(files, dict):
@@ -329,11 +338,7 @@ class RunStore:
                 fresh = dict(run_summary(key, self._open(key)))
             except (OSError, ValueError, KeyError) as exc:  # unreadable despite its digests
                 raise StoreError(f"run {key} in {self.url} cannot be read: {exc}") from exc
-            stored = dict(marker["summary"])
-            for name in TIMING_FIELDS:
-                fresh.pop(name, None)
-                stored.pop(name, None)
-            ok = fresh == stored
+            ok = same_summary(fresh, marker["summary"])
         return ok
 
     # -- write ---------------------------------------------------------------------------
@@ -364,7 +369,7 @@ class RunStore:
 
     @staticmethod
     def _to_zarr(ds: xr.Dataset, target: Any) -> None:
-        ds = ds.copy()
+        ds = without_implicit_indexes(ds).copy()
         for var in ds.variables.values():
             var.encoding = {}
         ds.to_zarr(target, mode="w-", zarr_format=3, consolidated=False)
@@ -419,6 +424,8 @@ class RunStore:
             When the files do not match the marker, or the store cannot be written.
         """
         listed = marker.get("files", {})
+        if not is_store_key(key) or not all(safe_relative(rel) for rel in files):
+            raise StoreError(f"run {key!r}: not a run key, or a file name that leaves its group")
         if (
             marker.get("key") != key
             or set(listed) != set(files)
@@ -444,7 +451,7 @@ class RunStore:
                 for rel, data in files.items():
                     path = tmp / rel
                     path.parent.mkdir(parents=True, exist_ok=True)
-                    path.write_bytes(data)
+                    resolve_inside(path, tmp).write_bytes(data)
                 return self._commit_local(key, tmp, meta)
             finally:
                 if tmp.exists():
@@ -476,7 +483,7 @@ class RunStore:
         marked rather than replaced, and whichever marker lands first stands.
         """
         tmp_marker = self.writes_dir / f"marker-{key}-{uuid.uuid4().hex}"
-        dest = self.root / RUNS / key
+        dest = resolve_inside(self.root / RUNS / key, self.root / RUNS)
         marker = meta["attributes"][MARKER_ATTR]
         digests = {rel: entry["sha256"] for rel, entry in marker["files"].items()}
         try:
@@ -502,7 +509,7 @@ class RunStore:
             tmp_marker.mkdir()
             (tmp_marker / "zarr.json").write_text(json.dumps(meta, indent=1))
             fsync_tree(tmp_marker)
-            marker_dir = self.root / COMPLETE / key
+            marker_dir = resolve_inside(self.root / COMPLETE / key, self.root / COMPLETE)
             for _ in range(_COMMIT_ATTEMPTS):
                 done = self.read_marker(key)
                 if done is not None:
@@ -533,6 +540,7 @@ class RunStore:
     def _move_aside(self, path: Path, reason: str) -> None:
         """Rename a local node into the store's writes folder (atomic), then delete it."""
         trash = self.writes_dir / f"{reason}-{path.name}-{uuid.uuid4().hex}"
+        resolve_inside(path, self.root, self.work_dir)
         with contextlib.suppress(FileNotFoundError):
             os.rename(path, trash)
             if trash.is_dir():
@@ -553,9 +561,11 @@ class RunStore:
 
     def _delete(self, key: str, reason: str) -> None:
         """Remove a run's marker, then its group; locally each is renamed aside first."""
+        if not is_store_key(key):
+            raise StoreError(f"refusing to delete run {key!r}: not a run key")
         if self.local:
             for part in (COMPLETE, RUNS):
-                src = self.root / part / key
+                src = resolve_inside(self.root / part / key, self.root / part)
                 trash = self.writes_dir / f"{reason}-{part}-{key}-{uuid.uuid4().hex}"
                 with contextlib.suppress(FileNotFoundError):
                     os.rename(src, trash)
@@ -666,16 +676,8 @@ class RunStore:
         """
         if not self.local:
             return 0
-        now = time.time()
-        n = 0
         legacy = self.root / TMP  # an older version's temporaries, inside the store
-        for folder in (self.writes_dir, legacy):
-            if not folder.is_dir():
-                continue
-            for entry in os.scandir(folder):
-                if entry.is_dir() and now - entry.stat().st_mtime > older_than_s:
-                    shutil.rmtree(entry.path, ignore_errors=True)
-                    n += 1
+        n = sum(clean_trash(folder, older_than_s) for folder in (self.writes_dir, legacy))
         for folder in (self.leases_dir, self.root / ".leases"):
             if folder.is_dir():
                 for lease in folder.iterdir():
