@@ -386,7 +386,7 @@ class Simulation:
 
     def _auto_warmup(self, budget: int) -> int:
         """Advance the warm-up toward its next probe; end it when the probes stop drifting."""
-        from cascadesweep.analysis.stationarity import drift
+        from cascadesweep.drift import drift
 
         auto = self.params.warmup_auto
         assert auto is not None

@@ -15,44 +15,38 @@ A run's recording is cut into ``n_blocks`` equal blocks of frames. Per block
   ``rate = n / periods``, ``rate_early``; and ``duration_early`` /
   ``size_early`` means.
 
-:func:`drift` fits a straight line to a quantity's block values (one value
-per block, pooled over runs as a mean) and reports the change from the first
-to the last block, ``delta``, in units of its standard error from the
-residual scatter of the blocks (``z``). Blocks are long (25 000 frames of a
-size-range run against decorrelation times of ~10^3), so block values are
-close to independent and the residual scatter is an honest error; a quantity
-``drifts`` when ``|z| > Z_DRIFT`` and ``|delta|`` exceeds ``REL_DRIFT`` of
-its mean (a 1% change in a huge sample is significant and irrelevant).
+:func:`cascadesweep.drift.drift` fits a straight line to a quantity's block
+values (one value per block, pooled over runs as a mean) and reports the
+change from the first to the last block in standard errors. Blocks are long
+(25 000 frames of a size-range run against decorrelation times of ~10^3), so
+block values are close to independent and the residual scatter is an honest
+error.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import xarray as xr
+
+from cascadesweep.drift import Drift, drift
 
 __all__ = [
     "BLOCK_QUANTITIES",
     "DEFAULT_BLOCKS",
     "EARLY_FRACTION",
-    "REL_DRIFT",
-    "Z_DRIFT",
-    "Drift",
     "block_statistics",
     "block_values",
     "cell_drifts",
-    "drift",
     "drift_label",
     "drifting",
 ]
 
 DEFAULT_BLOCKS = 10
 EARLY_FRACTION = 0.3
-Z_DRIFT = 3.0
-REL_DRIFT = 0.05
 #: Quantities of a block (per rule where the name ends in a rule suffix), in report order.
 BLOCK_QUANTITIES = ("neighbours", "polarization", "rate", "rate_early", "duration_early",
                     "size_early")  # fmt: skip
@@ -163,54 +157,6 @@ def block_values(blocks: Sequence[Mapping[str, Any]], quantity: str, rule: str =
     num = np.asarray(num, np.float64)
     den = np.asarray(den, np.float64)
     return np.where(den > 0, num / np.maximum(den, 1.0), np.nan)
-
-
-class Drift(NamedTuple):
-    """The fitted change of a block series from its first to its last block."""
-
-    delta: float  # fitted last-block minus first-block value
-    err: float  # its standard error (residual scatter of the blocks)
-    mean: float  # mean of the block values
-
-    @property
-    def z(self) -> float:
-        """``delta / err`` (0 when both are 0; inf when only the error is)."""
-        if self.err > 0:
-            return self.delta / self.err
-        return 0.0 if self.delta == 0 else math.copysign(math.inf, self.delta)
-
-    @property
-    def relative(self) -> float:
-        return self.delta / self.mean if self.mean else math.nan
-
-    @property
-    def drifts(self) -> bool:
-        """``|z| > Z_DRIFT`` and ``|delta| > REL_DRIFT |mean|``."""
-        return (
-            math.isfinite(self.delta)
-            and abs(self.z) > Z_DRIFT
-            and abs(self.delta) > REL_DRIFT * abs(self.mean)
-        )
-
-
-def drift(values: Sequence[float] | np.ndarray) -> Drift:
-    """Least-squares line through the block values; NaN blocks left out.
-
-    Fewer than three finite blocks give NaN (no residual, no error).
-    """
-    y = np.asarray(values, np.float64)
-    x = np.arange(y.shape[0], dtype=np.float64)
-    ok = np.isfinite(y)
-    if ok.sum() < 3:
-        return Drift(math.nan, math.nan, float(np.nanmean(y)) if ok.any() else math.nan)
-    x, y = x[ok], y[ok]
-    span = float(np.asarray(values).shape[0] - 1)
-    xc = x - x.mean()
-    sxx = float(xc @ xc)
-    slope = float(xc @ (y - y.mean())) / sxx
-    resid = y - y.mean() - slope * xc
-    sigma2 = float(resid @ resid) / (y.shape[0] - 2)
-    return Drift(slope * span, math.sqrt(sigma2 / sxx) * span, float(y.mean()))
 
 
 #: Short names of the quantities in one-line summaries (``status``).

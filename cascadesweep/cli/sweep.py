@@ -105,13 +105,8 @@ def sweep_status(
 ) -> None:
     """Per cell (L, eta, threshold rule): runs done/planned and avalanches collected."""
     from cascadesweep.analysis.problems import ProblemCode
-    from cascadesweep.analysis.stationarity import (
-        DEFAULT_BLOCKS,
-        REL_DRIFT,
-        Z_DRIFT,
-        drift_label,
-        drifting,
-    )
+    from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, drift_label, drifting
+    from cascadesweep.drift import REL_DRIFT, Z_DRIFT
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore

@@ -21,14 +21,12 @@ import numpy as np
 from cascadesweep.analysis.problems import ProblemCode
 from cascadesweep.analysis.stationarity import (
     DEFAULT_BLOCKS,
-    REL_DRIFT,
-    Z_DRIFT,
-    Drift,
     block_statistics,
-    block_values,
     cell_drifts,
     drifting,
 )
+from cascadesweep.drift import REL_DRIFT, Z_DRIFT, Drift
+from cascadesweep.plots.stationarity import stationarity_figure
 
 __all__ = ["run_blocks", "stationarity_section"]
 
@@ -122,40 +120,7 @@ def stationarity_section(
     else:
         lines.append("No cell drifts: every recording is a steady state by this test.")
     lines.append("")
-    name = _figure(groups, blocks, rules[0], save)
+    name = save(stationarity_figure(groups, blocks, rules[0]), "stationarity")
     lines += [f"![stationarity]({name})", ""]
     numbers["flagged"] = {f"eta={e:g},{r}": s for (e, r), s in flagged.items()}
     return numbers
-
-
-def _figure(
-    groups: Mapping[tuple[float, int], list[str]],
-    blocks: Mapping[str, Mapping[str, Any]],
-    rule: str,
-    save: Callable[[Any, str], str],
-) -> str:
-    import matplotlib.pyplot as plt
-
-    etas = sorted({eta for eta, _ in groups})
-    # runs stored before the probe have no neighbours: their polarization instead
-    probe = any(np.isfinite(block_values([blocks[k]], "neighbours")).any() for k in blocks)
-    top = "neighbours" if probe else "polarization"
-    fig, axes = plt.subplots(2, len(etas), figsize=(4.2 * len(etas), 6.0), squeeze=False)
-    for col, eta in enumerate(etas):
-        sizes = sorted(L for e, L in groups if e == eta)
-        colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(sizes)))
-        for L, colour in zip(sizes, colours, strict=True):
-            mine = [blocks[k] for k in groups[(eta, L)]]
-            t = (np.arange(DEFAULT_BLOCKS) + 0.5) / DEFAULT_BLOCKS
-            axes[0, col].plot(t, block_values(mine, top), "o-", color=colour, label=L)
-            if all(rule in b["rules"] for b in mine):
-                axes[1, col].plot(t, block_values(mine, "rate_early", rule), "o-", color=colour)
-        axes[0, col].set_title(f"eta = {eta:g}")
-        axes[0, col].set_ylabel("neighbours within R" if probe else "polarization")
-        axes[1, col].set_ylabel(f"early avalanches per period ({rule})")
-        axes[1, col].set_xlabel("time (fraction of the recording)")
-        axes[0, col].legend(title="L", fontsize=7, ncol=2)
-    fig.tight_layout()
-    name = save(fig, "stationarity")
-    plt.close(fig)
-    return name

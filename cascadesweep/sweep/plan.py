@@ -35,7 +35,8 @@ from cascadesweep.analysis.selection import (
     choose_window,
     selected_count,
 )
-from cascadesweep.analysis.stationarity import Drift, cell_drifts
+from cascadesweep.analysis.stationarity import cell_drifts
+from cascadesweep.drift import Drift
 from cascadesweep.params import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 

@@ -29,6 +29,7 @@ LAYER_OF_TOP = {
     "provenance": "core",
     "messages": "core",
     "credentials": "core",
+    "drift": "core",
     "kernels": "kernels",
     "params": "model",
     "model": "model",

@@ -13,15 +13,13 @@ import numpy as np
 import pytest
 
 from cascadesweep.analysis.stationarity import (
-    REL_DRIFT,
-    Z_DRIFT,
     block_statistics,
     block_values,
     cell_drifts,
-    drift,
     drift_label,
     drifting,
 )
+from cascadesweep.drift import REL_DRIFT, Z_DRIFT, drift
 from cascadesweep.model import make_params, simulate
 
 

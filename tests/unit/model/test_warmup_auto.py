@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cascadesweep.analysis.stationarity import drift
+from cascadesweep.drift import drift
 from cascadesweep.model import ParameterError, Simulation, make_params, simulate
 from cascadesweep.sweep.plan import run_key
 
