@@ -226,7 +226,11 @@ class AggregateReport:
         out = []
         for cell in self.cells:
             row = cell.row()
-            parts = [f"eta={cell.eta:g} rule={cell.rule} selection={cell.selection}: {cell.status}"]
+            d = cell.definition
+            kg = "" if d.is_default else f" min_active={d.min_active} merge_gap={d.merge_gap}"
+            parts = [
+                f"eta={cell.eta:g} rule={cell.rule} selection={cell.selection}{kg}: {cell.status}"
+            ]
             if cell.variant:
                 parts[0] = f"variant={cell.variant} " + parts[0]
             parts += [f"{k}={_pm(row, k).replace(' ', '')}" for k, _, _ in EXPONENTS if k in row]

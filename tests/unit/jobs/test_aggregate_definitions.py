@@ -59,6 +59,7 @@ def test_a_definition_has_its_own_table_keys_and_cache(sweep: Path):
     assert plain.exit_code == 0, plain.output
     merged = runner.invoke(app, [*common, "--selection", "response", "--merge-gap", "2"])
     assert merged.exit_code == 0, merged.output
+    assert "selection=response min_active=1 merge_gap=2: " in merged.output
     cfg = load_sweep(sweep)
     a = _rows(exponents_paths(cfg.store, "response")[1])
     b = _rows(exponents_paths(cfg.store, "response", "_k1g2")[1])
