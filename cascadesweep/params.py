@@ -71,6 +71,7 @@ class Selection(StrEnum):
     ALL = "all"
     INDUCED = "induced"
     FIRST = "first"
+    RESPONSE = "response"  # the whole response to one perturbation (inside its window) as one event
 
 
 class WarmupAuto(BaseModel):

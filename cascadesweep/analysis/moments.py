@@ -18,11 +18,13 @@ bootstrap standard deviation, and *systematic*, the largest change of the
 exponent over the sensitivity refits: the ``q`` range's lower end moved by
 +-0.5 (never below ``tau - 1 + 0.5``), its upper end by +-1 (never beyond the
 orders whose moments rest on at least 10 effective avalanches), the smallest
-size dropped, the largest size dropped. Tables print both, and comparisons
-with other values use their quadrature sum (:meth:`MomentScalingResult.total_errors`).
+size dropped, the largest size dropped; and, in quadrature, the spread of the
+exponent over windows of three successive sizes beyond their own errors (refit
+``L_window``, :mod:`cascadesweep.analysis.effective`: slow cut-offs). Tables print
+both; comparisons use their quadrature sum (:meth:`MomentScalingResult.total_errors`).
 On synthetic families with known exponents (exponential, Gaussian and
-stretched cut-offs; tau from 1.5 to 2.2) the truth lies within two total
-errors (``tests/unit/analysis/test_moments_coverage.py``); the statistical
+stretched cut-offs; tau from 1.3 to 2.2) the truth lies within two total
+errors (``tests/unit/analysis/test_moments_coverage*.py``); the statistical
 error alone misses it where corrections to scaling are large.
 
 Diagnostics: the ``sigma(q)`` table with errors, residuals of the line, a
@@ -45,6 +47,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.distributions import as_samples, bootstrap_weights, run_sums
+from cascadesweep.analysis.effective import with_window_systematic
 from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
@@ -96,7 +99,7 @@ class MomentScalingResult:
         (statistical).
     slope_sys, tau_sys
         Systematic errors: the largest change of the exponent over the
-        sensitivity refits (module docstring); NaN without refits.
+        refits, the L-window spread in quadrature (module docstring); NaN without refits.
     residuals
         ``sigma - (slope q + intercept)`` for the ``q`` in the fit range.
     linearity_z, sigma_curved
@@ -229,6 +232,7 @@ class _Core:
     log_m: np.ndarray  # (nL, Q)
     sigma: np.ndarray  # (Q,)
     sigma_reps: np.ndarray  # (B, Q)
+    log_m_reps: np.ndarray  # (B, nL, Q)
 
 
 def _core(
@@ -256,7 +260,7 @@ def _core(
     sigma = _ols_slope(logL, log_m)
     sigma_reps = _ols_slope(logL, np.moveaxis(log_m_reps, 0, 1).reshape(Ls.size, -1))
     sigma_reps = sigma_reps.reshape(n_boot, q.size)
-    return _Core(q, logL, log_m, sigma, sigma_reps)
+    return _Core(q, logL, log_m, sigma, sigma_reps, log_m_reps)
 
 
 def _curvature(core: _Core, q_range: tuple[float, float]) -> tuple[float, float]:
@@ -593,15 +597,8 @@ def fit_moment_sums(
                 continue
             f2 = _fit_range(core, alt)
             if f2["n_q"] >= 3:
-                sens.append(
-                    {
-                        "change": change,
-                        "q_range": alt,
-                        "L": Ls.tolist(),
-                        "slope": f2["slope"],
-                        "tau": f2["tau"],
-                    }
-                )
+                d = {"change": change, "q_range": alt, "L": Ls.tolist()}
+                sens.append(d | {"slope": f2["slope"], "tau": f2["tau"]})
         if Ls.size > min_sizes:
             for change, drop in (("drop_smallest_L", Ls[0]), ("drop_largest_L", Ls[-1])):
                 keep = run_L != drop
@@ -642,7 +639,7 @@ def fit_moment_sums(
         and not fit["sigma_curved"]
     )
     reliable = is_reliable(problems)
-    return MomentScalingResult(
+    res = MomentScalingResult(
         quantity=quantity,
         L=Ls,
         n_avalanches=n_av,
@@ -671,9 +668,11 @@ def fit_moment_sums(
             "slope": fit["slope_reps"],
             "tau": fit["tau_reps"],
             "sigma": core.sigma_reps,
+            "log_moments": core.log_m_reps,
         },
         n_eff=n_eff,
     )
+    return with_window_systematic(res) if sensitivity else res  # analysis/effective.py
 
 
 def moment_analysis(

@@ -8,6 +8,8 @@ from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, window_value
 from cascadesweep.cli._options import (
     FORCE,
+    MERGE_GAP,
+    MIN_ACTIVE,
     OVERWRITE,
     SCALE,
     SCHEDULER,
@@ -18,6 +20,7 @@ from cascadesweep.cli._options import (
     WINDOW,
     WORKERS,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.messages import name_some
 from cascadesweep.params import Selection
 
@@ -53,7 +56,8 @@ def sweep_validate(
         + (f"{len(cfg.variants)} variants x " if cfg.multi_variant else "")
         + f"{len(cfg.grid.L)} L x {len(cfg.grid.eta)} eta x "
         f"{len(cfg.grid.thresholds)} thresholds, {len(specs)} runs planned "
-        f"({cfg.model.steps} recorded steps each); store {cfg.store}; tracking {cfg.tracking_uri}"
+        f"({cfg.model.steps} recorded steps each); store {redact(cfg.store)}; "
+        f"tracking {redact(cfg.tracking_uri)}"
     )
 
 
@@ -100,7 +104,7 @@ def sweep_submit(
         typer.secho(str(exc), err=True, fg=typer.colors.YELLOW)
         if exc.report.tracking_error:
             typer.secho(f"tracking gave up; {hint}", err=True, fg=typer.colors.YELLOW)
-        raise typer.Exit(130) from None
+        raise typer.Exit(128 + exc.report.signum) from None  # 130 for Ctrl-C, 143 for SIGTERM
     typer.echo(
         f"sweep {cfg.name}: {report.stored}/{report.planned} runs stored "
         f"({len(report.computed)} computed now), {report.avalanches} avalanches, "
@@ -121,31 +125,35 @@ def sweep_status(
     ),
     selection: Selection | None = SELECTION,
     window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
     force: bool = FORCE,
 ) -> None:
     """Per cell (L, eta, threshold rule such as c2.5 = 2.5 pi eta): runs and avalanches so far."""
     from cascadesweep.analysis.problems import ProblemCode
-    from cascadesweep.analysis.stationarity import (
-        DEFAULT_BLOCKS,
-        REL_DRIFT,
-        Z_DRIFT,
-        drift_label,
-        drifting,
-    )
+    from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, drift_label, drifting
+    from cascadesweep.drift import REL_DRIFT, Z_DRIFT
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
     from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(
-        selection=selection, window=window_value(window)
-    )
+        selection=selection, window=window_value(window), min_active=min_active,
+        merge_gap=merge_gap,
+    )  # fmt: skip
     store = RunStore(cfg.store, cfg.store_options)
     summaries = store.summaries() if store.exists() else {}
     specs = plan_runs(cfg, summaries)
     cells = summarize_cells(cfg, specs, summaries)
     targets = cfg.grid.targets()
     sel = cfg.analysis.selection.value
-    typer.echo(f"sweep {cfg.name}  store {cfg.store}  selection {sel}")
+    typer.echo(f"sweep {cfg.name}  store {redact(cfg.store)}  selection {sel}")
+    if not cfg.analysis.definition.is_default:
+        d = cfg.analysis.definition
+        typer.echo(
+            f"avalanches: min_active {d.min_active}, merge_gap {d.merge_gap} (counts below are "
+            "the kernel's avalanches, min_active 1, merge_gap 0: an upper bound)"
+        )
     header = f"{'L':>6} {'eta':>8} {'rule':>10} {'phi_th':>8} {'runs':>11} {'avalanches':>12}"
     if sel != "all":
         header += f" {sel:>10} {'window':>7}"

@@ -16,8 +16,10 @@ from collections.abc import Callable
 from typing import Any
 
 from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
+from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.finite_size import CellAnalysis
 from cascadesweep.analysis.selection import Selection
+from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
 from cascadesweep.messages import with_progress
@@ -37,6 +39,7 @@ def aggregate_store(
     n_boot: int = 200,
     collapse_boot: int = 50,
     seed: int = 0,
+    definition: AvalancheDefinition | None = None,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells of a sweep from its runs' statistics, and the complete runs.
 
@@ -52,13 +55,16 @@ def aggregate_store(
         Progress notes.
     n_boot, collapse_boot, seed
         Bootstrap sizes and seed.
+    definition
+        What counts as one avalanche (default: the kernel's); the windows are
+        chosen on the kernel's avalanches (:mod:`cascadesweep.analysis.definitions`).
     """
     summaries = store.summaries()
     if not summaries:
         raise StoreError(f"no complete runs in {store.url}")
     where = "this process" if client is None else "the Dask workers"
     say(
-        f"aggregate {cfg.name}: {len(summaries)} complete runs from {cfg.store} "
+        f"aggregate {cfg.name}: {len(summaries)} complete runs from {redact(cfg.store)} "
         f"(per-run statistics on {where})"
     )
     prune_cache(store, set(summaries), say)
@@ -75,7 +81,7 @@ def aggregate_store(
         for key, rule in windows:
             keys_rules.setdefault(key, []).append(rule)
         collection = collect_run_stats(
-            store.url, store.storage_options, keys_rules, sel.value, windows, client
+            store.url, store.storage_options, keys_rules, sel.value, windows, client, definition
         )
         cells = []
         for rule in with_progress(rules, f"cells {variant or sel.value}", unit="rule"):
@@ -91,6 +97,7 @@ def aggregate_store(
                     n_boot=n_boot,
                     collapse_boot=collapse_boot,
                     seed=seed,
+                    definition=definition,
                 )
             )
         collection.release()

@@ -49,6 +49,7 @@ from cascadesweep.analysis.turning import (
     order_parameter_table,
     turning_angle_density,
 )
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
@@ -559,9 +560,11 @@ def build_report(
         cannot give an induced selection's windows.
     """
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
+    from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.analysis.verdicts import scope_note
     from cascadesweep.jobs.convergence import convergence_section
+    from cascadesweep.jobs.report_effective import effective_section
     from cascadesweep.sweep.cluster import open_client
     from cascadesweep.sweep.config import ClusterKind
     from cascadesweep.sweep.plan import plan_runs
@@ -575,6 +578,8 @@ def build_report(
     if (out / "summary.md").exists() and not overwrite:
         raise InputError(f"--out: {out} already holds a report; pass --overwrite to replace it")
     store = RunStore(cfg.store, cfg.store_options)
+    # what counts as one avalanche (a config without the options: the kernel's own)
+    definition = getattr(cfg.analysis, "definition", None) or AvalancheDefinition()
     summaries = store.summaries() if store.exists() else {}
     if keys is None:
         keys = [spec.key for spec in plan_runs(cfg, summaries) if spec.key in summaries]
@@ -602,6 +607,7 @@ def build_report(
             by_selection = gather(
                 store, mine, rules, wanted, window=cfg.analysis.window, client=client, say=say,
                 n_boot=n_boot, collapse_boot=collapse_boot, seed=seed, fss_variants=leaders,
+                definition=definition,
             )  # fmt: skip
     except NoSummaryHistograms as exc:
         raise StoreError(
@@ -614,7 +620,11 @@ def build_report(
         "",
         f"{cfg.description}".strip(),
         "",
-        f"Store `{cfg.store}`: {len(keys)} complete runs, {n_av} avalanches.",
+        f"Store `{redact(cfg.store)}`: {len(keys)} complete runs, {n_av} avalanches.",
+        "",
+        f"Avalanches: a frame is active when at least {definition.min_active} followers "
+        f"turn, bursts at most {definition.merge_gap} quiet frames apart are one avalanche "
+        "(docs/avalanche_definitions.md).",
         "",
     ]
     scope = scope_note(float(s["L"]) for s in mine.values() if "L" in s)
@@ -625,6 +635,9 @@ def build_report(
     _distributions_section(by_selection[chosen[0]], out, res, lines)
     fss = {name: by_selection[name] for name in chosen}
     _fss_section(fss, out, res, lines)
+    eff = effective_section(fss, lambda fig, name: _save(fig, out, name, res), lines)
+    if eff:
+        res.numbers["effective_exponents"] = eff
     conv = convergence_section(
         fss, LEADER_VARIANTS, PAPER_TABLE_I, lambda fig, name: _save(fig, out, name, res), lines,
         n_boot=n_boot, seed=seed, echo=say,

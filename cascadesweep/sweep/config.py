@@ -38,8 +38,10 @@ every problem at once, each with the dotted path of its field
       sample_every: 100
       trace_frames: 1000
     analysis:
-      selection: all                 # all | induced | first (cascadesweep.analysis.selection)
+      selection: all                 # all | induced | first | response (analysis.selection)
       window: auto                   # frames after a perturbation, or auto (from the data)
+      min_active: 1                  # active frame: >= this many turn (2+: full trace_frames)
+      merge_gap: 0                   # bursts <= this many quiet frames apart: one avalanche
     store: data/quickstart.zarr      # relative to this file, or any fsspec URL
     store_options: {}                # URL stores' fsspec options (endpoint_url, ...; S3 docs)
     tracking:
@@ -97,9 +99,10 @@ from pydantic import (
     model_validator,
 )
 
+from cascadesweep.analysis.definitions import trace_problem
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
-from cascadesweep.locations import is_url, local_path
+from cascadesweep.locations import is_url, resolve_location
 from cascadesweep.params import (
     PositionUpdate,
     SimulationParams,
@@ -109,6 +112,7 @@ from cascadesweep.params import (
     factor_label,
 )
 from cascadesweep.preflight import check_protocol
+from cascadesweep.sweep.analysis_settings import AnalysisSettings
 from cascadesweep.sweep.document import (
     SweepConfigError,
     apply_scale,
@@ -227,8 +231,8 @@ class Grid(_Strict):
             return value
         if not value:
             raise ValueError("the seed list is empty")
-        if any(s < 0 for s in value):
-            raise ValueError(f"seeds must be non-negative (got {value})")
+        if any(not 0 <= s < 2**63 for s in value):
+            raise ValueError(f"seeds must lie in [0, 2**63) (got {value})")
         if len(set(value)) != len(value):
             raise ValueError(f"duplicate seeds in {value}")
         return value
@@ -321,22 +325,6 @@ class ModelSettings(_Strict):
         return self.perturbations * self.perturb_every
 
 
-class AnalysisSettings(_Strict):
-    """Which avalanches the analysis (and ``target_avalanches``) counts."""
-
-    selection: Selection = Field(default=Selection.ALL, description="all, induced or first")
-    window: StrictInt | Literal["auto"] = Field(
-        default="auto", description="frames after a perturbation, or auto (from the data)"
-    )
-
-    @field_validator("window")
-    @classmethod
-    def _window(cls, value: int | str) -> int | str:
-        if isinstance(value, int) and value < 1:
-            raise ValueError(f"window must be at least 1 frame (got {value})")
-        return value
-
-
 class SweepConfig(_Strict):
     """A validated sweep.
 
@@ -398,6 +386,10 @@ class SweepConfig(_Strict):
                 "store_options: only URL stores (s3://..., gs://...) take fsspec options; "
                 f"the store {self.store!r} is a local path"
             )
+        if trace := trace_problem(
+            self.analysis.min_active, self.model.trace_frames, self.model.steps
+        ):
+            raise ValueError(trace)
         if isinstance(window, int) and window > self.model.perturb_every:
             raise ValueError(
                 f"analysis.window: {window} frames is longer than the perturbation period "
@@ -469,9 +461,13 @@ class SweepConfig(_Strict):
         track: bool | None = None,
         selection: str | None = None,
         window: int | str | None = None,
+        min_active: int | None = None,
+        merge_gap: int | None = None,
     ) -> SweepConfig:
         """A copy with command-line overrides applied (validated like the file)."""
         data = self.model_dump(mode="json")
+        for name, value in (("min_active", min_active), ("merge_gap", merge_gap)):
+            data["analysis"][name] = data["analysis"][name] if value is None else value
         if selection is not None:
             data["analysis"]["selection"] = str(selection)
         if window is not None:
@@ -489,6 +485,8 @@ class SweepConfig(_Strict):
             "cluster.address": "--scheduler" if scheduler is not None else None,
             "cluster.workers": "--workers" if workers is not None else None,
             "tracking.uri": "--tracking-uri" if tracking_uri is not None else None,
+            "analysis.min_active": "--min-active" if min_active is not None else None,
+            "analysis.merge_gap": "--merge-gap" if merge_gap is not None else None,
         }
         data["store_options"] = dict(self.store_options)  # excluded from dumps
         try:
@@ -562,15 +560,14 @@ class SweepConfig(_Strict):
         return out
 
 
-def _resolve_location(value: Any, base: Path | None) -> Any:
-    if not isinstance(value, str) or not value:
+def _resolve_location(value: Any, base: Path | None, field: str, problems: list[str]) -> Any:
+    if not isinstance(value, str):
         return value
-    if is_url(value):
+    try:
+        return resolve_location(value, base)
+    except InputError as exc:
+        problems.append(f"{field}: {exc} (got {value[:200]!r})")
         return value
-    path = Path(local_path(value)).expanduser()
-    if not path.is_absolute():
-        path = (base or Path.cwd()) / path
-    return str(path.resolve())
 
 
 def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfig:
@@ -584,26 +581,25 @@ def _validate(data: Any, source: Path | None, force: bool = False) -> SweepConfi
         )
     data = dict(data)
     base = source.parent if source is not None else None
+    problems: list[str] = []
     if "store" in data:
-        data["store"] = _resolve_location(data["store"], base)
+        data["store"] = _resolve_location(data["store"], base, "store", problems)
     cluster = data.get("cluster")
     if isinstance(cluster, dict) and isinstance(cluster.get("security"), dict):
-        security = {
-            k: _resolve_location(v, base) if k.startswith("tls_") else v
-            for k, v in cluster["security"].items()
-        }
+        security = dict(cluster["security"])
+        for k in [k for k in security if k.startswith("tls_")]:
+            security[k] = _resolve_location(security[k], base, f"cluster.security.{k}", problems)
         data["cluster"] = {**cluster, "security": security}
     tracking = data.get("tracking")
     if isinstance(tracking, dict) and isinstance(tracking.get("uri"), str):
         uri = tracking["uri"]
         if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
             # sqlite:///relative.db is relative to the sweep file, like the store
-            rel = uri[len("sqlite:///") :]
-            tracking = {**tracking, "uri": f"sqlite:///{_resolve_location(rel, base)}"}
-            data["tracking"] = tracking
+            rel = _resolve_location(uri[len("sqlite:///") :], base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": f"sqlite:///{rel}"}
         elif uri.startswith(("./", "../", "~")):
-            data["tracking"] = {**tracking, "uri": _resolve_location(uri, base)}
-    problems: list[str] = []
+            uri = _resolve_location(uri, base, "tracking.uri", problems)
+            data["tracking"] = {**tracking, "uri": uri}
     cfg: SweepConfig | None = None
     try:
         cfg = SweepConfig.model_validate(data)

@@ -35,7 +35,8 @@ from cascadesweep.analysis.selection import (
     choose_window,
     selected_count,
 )
-from cascadesweep.analysis.stationarity import Drift, cell_drifts
+from cascadesweep.analysis.stationarity import cell_drifts
+from cascadesweep.drift import Drift
 from cascadesweep.params import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 
@@ -60,6 +61,26 @@ def group_id(L: int, eta: float, variant: str | None = None) -> str:
 def cell_id(L: int, eta: float, rule: str, variant: str | None = None) -> str:
     """Identifier of a cell (L, eta, threshold rule), e.g. ``L=8,eta=0.1,rule=c2.5``."""
     return f"{group_id(L, eta, variant)},rule={rule}"
+
+
+def short_run_name(
+    *,
+    eta: float,
+    rule: str,
+    L: int | None = None,
+    selection: str | None = None,
+    variant: str | None = None,
+) -> str:
+    """A run name short enough to read in the runs table: ``η0.2 c2.5 induced``, ``L16 η0.2 c2.5``.
+
+    The variant leads only in sweeps over several variants; the run's tags and
+    params keep the full identity (``cascadesweep.key``).
+    """
+    parts = [variant] if variant else []
+    parts += [f"L{L}"] if L is not None else []
+    parts += [f"η{eta:g}", rule]
+    parts += [selection] if selection else []
+    return " ".join(parts)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,10 @@ logs each (L, eta) group's cells to MLflow when the group completes, plans
 more seeds for cells with a target number of avalanches, and finally brings
 the tracking up to date with the store.
 
-Ctrl-C cancels the pending tasks and leaves the store consistent: complete
-runs are complete, half-written ones are invisible temporaries. Submitting
+Ctrl-C (or SIGTERM, as a batch system or ``kill`` sends it) cancels the
+pending tasks and leaves the store consistent: complete runs are complete,
+half-written ones are invisible temporaries, and the leases of workers killed
+on the way out are removed. Submitting
 the same file again resumes; nothing complete is recomputed. Under
 :func:`interrupt_guard` a second Ctrl-C while stopping prints a note instead
 of cutting the clean-up short; :func:`count_stored` counts what the store
@@ -29,6 +31,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, StoreError
 from cascadesweep.model import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
@@ -76,6 +79,8 @@ class SweepReport:
     #: runs of ``planned_keys`` the store holds, counted after the cluster closed
     #: (:func:`submit_sweep`; what ``status`` shows)
     stored: int = 0
+    #: the signal that interrupted the submission (SIGINT for Ctrl-C, or SIGTERM)
+    signum: int = int(signal.SIGINT)
 
     @property
     def done(self) -> int:
@@ -84,6 +89,12 @@ class SweepReport:
 
 #: Seconds between looks at a run that another client's worker is computing.
 LEASE_POLL_S = 2.0
+#: Seconds to wait before each further attempt at writing a simulated run (a full disk, ...).
+WRITE_RETRY_S = (1.0, 3.0)
+#: Runs simulated by this worker process that could not be written, kept (run key ->
+#: catalogue, at most :data:`UNWRITTEN_MAX`) so that a later task retries only the write.
+_UNWRITTEN: dict[str, Any] = {}
+UNWRITTEN_MAX = 64
 #: Temporaries older than this at submit are a killed writer's (a write takes seconds).
 STALE_TEMPORARY_S = 3600.0
 
@@ -98,7 +109,12 @@ def execute_run(
     """Worker task: simulate one run and store it; return its summary.
 
     A run found complete in the store is not recomputed (a duplicate or
-    resubmitted task); ``computed`` in the result says which happened. The
+    resubmitted task); ``computed`` in the result says which happened. A run
+    that cannot be written (a full disk, a store gone read-only) is not
+    simulated again: the write is retried (:data:`WRITE_RETRY_S`), and when it
+    still fails the result is ``{"computed": True, "write_error": ...}`` (no
+    exception, so no worker traceback and no Dask retry re-simulating it) and
+    the catalogue stays in this worker's memory for the next submission. The
     computation is claimed with a lease in the store (:meth:`RunStore.claim`),
     so a second client submitting the same sweep waits for the first's run
     instead of computing it again; a dead holder's lease is taken over.
@@ -122,13 +138,39 @@ def execute_run(
             break
         time.sleep(LEASE_POLL_S)
     try:
-        ds = simulate(
-            params, run_key=key, chunk_steps=chunk_steps, progress=lambda done, total: lease.renew()
-        )
-        marker = store.write_run(key, ds)
+        ds = _UNWRITTEN.pop(key, None)
+        rewritten = ds is not None
+        if ds is None:
+            ds = simulate(
+                params,
+                run_key=key,
+                chunk_steps=chunk_steps,
+                progress=lambda done, total: lease.renew(),
+            )
+        written = _write_or_keep(store, key, ds, lease)
+        if isinstance(written, str):
+            return {"computed": True, "write_error": written, "worker": _worker_address()}
     finally:
         lease.release()
-    return {**marker["summary"], "computed": True, "worker": _worker_address()}
+    summary = {**written["summary"], "computed": True, "worker": _worker_address()}
+    return {**summary, "rewritten": True} if rewritten else summary
+
+
+def _write_or_keep(store: RunStore, key: str, ds: Any, lease: Any) -> dict[str, Any] | str:
+    """The run's marker, or the last write error (the run then kept in :data:`_UNWRITTEN`)."""
+    for wait in WRITE_RETRY_S:
+        try:
+            return store.write_run(key, ds)
+        except StoreError:
+            lease.renew()
+            time.sleep(wait)
+    try:
+        return store.write_run(key, ds)
+    except StoreError as exc:
+        if len(_UNWRITTEN) < UNWRITTEN_MAX:
+            _UNWRITTEN[key] = ds
+        attempts = len(WRITE_RETRY_S) + 1
+        return redact(f"{exc} ({attempts} attempts; the simulated run is kept in memory)")
 
 
 def _worker_address() -> str:
@@ -251,7 +293,7 @@ def run_sweep(
     missing = [s for s in specs if s.key not in summaries]
     say(
         f"sweep {cfg.name}: {len(specs)} runs planned, {report.already_done} already in "
-        f"{cfg.store}, submitting {len(missing)}"
+        f"{redact(cfg.store)}, submitting {len(missing)}"
     )
     bar = _progress(len(specs), report.already_done, cfg.name, progress)
     report.avalanches = sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries)
@@ -269,12 +311,17 @@ def run_sweep(
             else:
                 computed = result.pop("computed", True)
                 worker = str(result.pop("worker", ""))
-                if store.read_marker(spec.key) is None:
+                result.pop("rewritten", None)
+                if "write_error" in result:  # simulated, not stored: one line, no traceback
+                    report.failed[spec.key] = str(result["write_error"])
+                    say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not stored: "
+                        f"{result['write_error']}")  # fmt: skip
+                elif store.read_marker(spec.key) is None:
                     # The worker says stored, the client's store does not have it: they do
                     # not share the store (e.g. memory://, or a path only a worker sees).
                     report.failed[spec.key] = (
                         f"the worker {worker or '?'} stored run {spec.key} but this client "
-                        f"cannot see it in {cfg.store}: the workers do not share the store"
+                        f"cannot see it in {redact(cfg.store)}: the workers do not share the store"
                     )
                     say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not in the store")
                 else:
@@ -319,7 +366,7 @@ def run_sweep(
         report.tracking_error = tracking.error
         report.wall_seconds = time.perf_counter() - t0
         raise SweepInterrupted(
-            f"interrupted: {stored} of {planned} runs are stored in {cfg.store}; "
+            f"interrupted: {stored} of {planned} runs are stored in {redact(cfg.store)}; "
             "submit the same file again to resume",
             report,
         ) from None
@@ -429,7 +476,7 @@ def submit_sweep(
     from cascadesweep.sweep.cluster import open_client
 
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    with interrupt_guard(say):
+    with interrupt_guard(say) as received:
         try:
             with open_client(cfg, echo=say) as client:
                 report = run_sweep(cfg, client, progress=progress, verify=verify, echo=say)
@@ -440,10 +487,15 @@ def submit_sweep(
     keys = report.planned_keys or None
     report.stored = count_stored(cfg, keys)
     if report.interrupted:
+        report.signum = received[0] if received else int(signal.SIGINT)
+        store = RunStore(cfg.store, cfg.store_options)
+        if store.exists():  # leases of the workers the cluster's closing killed
+            store.clean_temporaries(older_than_s=STALE_TEMPORARY_S)
+        by = "" if report.signum == signal.SIGINT else f" by {signal.Signals(report.signum).name}"
         of = f" of {len(report.planned_keys)}" if report.planned_keys else ""
         raise SweepInterrupted(
-            f"interrupted after {process_seconds():.1f} s: {report.stored}{of} runs are "
-            f"stored in {cfg.store}; submit the same file again to resume",
+            f"interrupted{by} after {process_seconds():.1f} s: {report.stored}{of} runs are "
+            f"stored in {redact(cfg.store)}; submit the same file again to resume",
             report,
         )
     return report
@@ -464,15 +516,18 @@ def count_stored(cfg: SweepConfig, keys: set[str] | None = None) -> int:
 
 
 @contextlib.contextmanager
-def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[None]:
-    """First Ctrl-C: ``KeyboardInterrupt`` as usual; further ones while stopping: a note.
+def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[int]]:
+    """First Ctrl-C or SIGTERM: ``KeyboardInterrupt``; further ones while stopping: a note.
 
     Wrap the whole submission (the sweep and the cluster's closing) so a
-    second Ctrl-C cannot cut the clean-up short and leave workers behind.
-    Outside the main thread this does nothing.
+    second signal cannot cut the clean-up short and leave workers behind.
+    SIGTERM (``kill PID``, a batch system's time limit) is handled as Ctrl-C
+    is. Yields a list that receives the first signal's number. Outside the
+    main thread this does nothing.
     """
+    received: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield received
         return
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
     stopping = False
@@ -486,13 +541,15 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[None]
             )
             return
         stopping = True
+        received.append(signum)
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield received
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def track_sweep(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> SweepTracker:

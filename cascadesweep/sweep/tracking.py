@@ -65,6 +65,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from cascadesweep.credentials import http_auth, redact, split_userinfo
 from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.outage import (
@@ -72,7 +73,7 @@ from cascadesweep.sweep.outage import (
     client_identity,
     client_is_gone,
 )
-from cascadesweep.sweep.plan import CellStatus, RunSpec, summarize_cells
+from cascadesweep.sweep.plan import CellStatus, RunSpec, short_run_name, summarize_cells
 
 TAG_SWEEP = "cascadesweep.sweep"
 TAG_ROLE = "cascadesweep.role"
@@ -94,41 +95,13 @@ PARENT_TAG = "mlflow.parentRunId"
 #: :func:`cascadesweep.sweep.ui.runs_url`
 VIEW_KEY = "cascadesweep-runs"
 RUN_NAME_TAG = "mlflow.runName"
-VIEW_COLUMNS = (
-    ("params", ("variant", "L_values", "selection", "size_q_range")),
-    (
-        "metrics",
-        (
-            *(
-                f"{x}{part}"
-                for x in ("D", "tau_s", "z", "tau_t", "m")
-                for part in ("", "_err", "_sys")
-            ),
-            "runs_done",
-            "avalanches",
-        ),
-    ),
+_EXPONENT_COLUMNS = tuple(
+    f"{x}{e}" for x in ("D", "tau_s", "z", "tau_t", "m") for e in ("", "_err", "_sys")
 )
-
-
-def short_run_name(
-    *,
-    eta: float,
-    rule: str,
-    L: int | None = None,
-    selection: str | None = None,
-    variant: str | None = None,
-) -> str:
-    """A run name short enough to read in the runs table: ``η0.2 c2.5 induced``, ``L16 η0.2 c2.5``.
-
-    The variant leads only in sweeps over several variants; the run's tags and
-    params keep the full identity (``cascadesweep.key``).
-    """
-    parts = [variant] if variant else []
-    parts += [f"L{L}"] if L is not None else []
-    parts += [f"η{eta:g}", rule]
-    parts += [selection] if selection else []
-    return " ".join(parts)
+VIEW_COLUMNS = (
+    ("params", ("variant", "L_values", "selection", "merge_gap", "min_active", "size_q_range")),
+    ("metrics", (*_EXPONENT_COLUMNS, "runs_done", "avalanches")),
+)  # fmt: skip
 
 
 Echo = Callable[[str], None]
@@ -145,13 +118,16 @@ def check_tracking(uri: str, timeout: float = 3.0) -> None:
     directory. Other schemes (databricks, ...) are not probed.
     """
     if is_http(uri):
-        url = uri.rstrip("/") + "/health"
+        bare, headers = http_auth(uri)  # user:password@ is basic auth, not part of the host
+        request = urllib.request.Request(bare.rstrip("/") + "/health", headers=headers)
         try:
-            with urllib.request.urlopen(url, timeout=timeout) as resp:
+            with urllib.request.urlopen(request, timeout=timeout) as resp:
                 if resp.status != 200:
-                    raise TrackingUnavailable(f"{url} answered HTTP {resp.status}")
+                    raise TrackingUnavailable(f"{redact(uri)} answered HTTP {resp.status}")
         except (urllib.error.URLError, OSError, ValueError) as exc:
-            raise TrackingUnavailable(f"tracking server {uri} is unreachable: {exc}") from None
+            raise TrackingUnavailable(
+                f"tracking server {redact(uri)} is unreachable: {redact(str(exc))}"
+            ) from None
     elif uri.startswith("sqlite:///"):
         path = Path(uri[len("sqlite:///") :])
         parent = path.parent
@@ -174,9 +150,45 @@ def tracking_client(uri: str) -> Any:
         logging.getLogger(name).setLevel(logging.WARNING)
     if is_http(uri):
         bound_http_requests()
+        if split_userinfo(uri)[1] is not None:
+            # MLflow prints "View run ... at: <tracking URI>/#/..." to stdout, password included
+            os.environ["MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT"] = "true"
     if uri.startswith("sqlite:///"):
-        Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+        create_sqlite_once(Path(uri[len("sqlite:///") :]))
     return MlflowClient(tracking_uri=uri)
+
+
+def create_sqlite_once(db: Path) -> None:
+    """Create and migrate a fresh SQLite tracking database once, atomically, under a file lock.
+
+    MLflow creates its tables and then runs its migrations in separate
+    transactions when it first opens an empty file: two clients starting at
+    once (two ``submit``), or a disk that fills up in between, left a
+    half-migrated database. Here the database is built in a temporary file
+    beside it while ``<db>.lock`` is held and renamed into place when
+    complete; a second client waits for the lock and finds it ready, a failed
+    build leaves no database behind (the next client builds it again).
+    """
+    import fcntl
+
+    if db.is_file() and db.stat().st_size > 0:
+        return
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if db.is_file() and db.stat().st_size > 0:
+            return  # another client built it while this one waited
+        from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+        # a new name each time: MLflow caches an engine per URI, a failed one included
+        tmp = db.with_name(f".{db.name}.{os.getpid()}-{time.time_ns()}.building")
+        try:
+            store = SqlAlchemyStore(f"sqlite:///{tmp}", (db.parent / "mlartifacts").as_uri())
+            store.engine.dispose()
+            os.replace(tmp, db)
+        finally:
+            for leftover in (tmp, tmp.with_name(tmp.name + "-journal")):
+                leftover.unlink(missing_ok=True)
 
 
 def artifact_root(cfg: SweepConfig) -> str | None:
@@ -283,7 +295,7 @@ def get_sweep_run_id(
             **provenance_tags(),
             TAG_SWEEP: cfg.name,
             TAG_ROLE: ROLE_SWEEP,
-            TAG_STORE: cfg.store,
+            TAG_STORE: redact(cfg.store),
         },
     )
     run_id = str(run.info.run_id)
@@ -324,8 +336,8 @@ def log_batch(
     return client.log_batch(
         run_id,
         metrics=[Metric(k, float(v), now, step) for k, v in (metrics or {}).items()],
-        params=[Param(k, str(v)) for k, v in (params or {}).items()],
-        tags=[RunTag(k, str(v)) for k, v in (tags or {}).items()],
+        params=[Param(k, redact(str(v))) for k, v in (params or {}).items()],
+        tags=[RunTag(k, redact(str(v))) for k, v in (tags or {}).items()],
         synchronous=synchronous,
     )
 
@@ -394,7 +406,7 @@ def upsert_child_run(
     if found is None:
         # every tag at creation: a run cut off by an outage right after it was created
         # still says which cell it is (and `sync` finds and completes it)
-        born = {**{k: str(v) for k, v in (tags or {}).items()}, **ident}
+        born = {**{k: redact(str(v)) for k, v in (tags or {}).items()}, **ident}
         run = client.create_run(experiment_id, run_name=run_name or key, tags=born)
         run_id = str(run.info.run_id)
         latest: dict[str, float] = {}
@@ -422,10 +434,10 @@ def upsert_child_run(
 
 
 def log_text_artifact(client: Any, run_id: str, name: str, text: str, path: str = "") -> None:
-    """Write ``text`` as the artifact ``path/name`` of a run."""
+    """Write ``text``, credentials redacted, as the artifact ``path/name`` of a run."""
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / name
-        file.write_text(text)
+        file.write_text(redact(text))
         client.log_artifact(run_id, str(file), artifact_path=path or None)
 
 
@@ -460,7 +472,7 @@ class SweepTracker:
         self._failed = False
 
     def _fail(self, exc: BaseException) -> None:
-        self.error = f"{type(exc).__name__}: {exc}"
+        self.error = redact(f"{type(exc).__name__}: {exc}")
         self.enabled = False
         self._failed = True
         self.echo(

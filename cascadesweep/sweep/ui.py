@@ -12,17 +12,19 @@ selection, D, tau_s, z, tau_t, m, runs done, avalanches).
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import subprocess
 import sys
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlencode
 
+from cascadesweep.credentials import redact
 from cascadesweep.sweep.config import SweepConfig
 
 __all__ = [
@@ -63,13 +65,18 @@ def ui_command(cfg: SweepConfig, port: int = 5000) -> list[str] | None:
     """The ``mlflow server`` command serving a sweep's local tracking store on 127.0.0.1.
 
     Returns ``None`` when the tracking URI is already a server (nothing to start).
+    A URI with a password is left out of the command (which every user sees in
+    ``ps``): :func:`serve_ui` gives it to the server in its environment
+    (``MLFLOW_BACKEND_STORE_URI``, read by ``mlflow server``).
     """
     from cascadesweep.sweep.tracking import artifact_root, is_http
 
     uri = cfg.tracking_uri
     if is_http(uri):
         return None
-    cmd = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri]
+    cmd = [sys.executable, "-m", "mlflow", "server"]
+    if redact(uri) == uri:
+        cmd += ["--backend-store-uri", uri]
     root = artifact_root(cfg)
     if root is not None:
         cmd += ["--default-artifact-root", str(Path(root.removeprefix("file://")).parent)]
@@ -119,7 +126,6 @@ SERVER_ENV = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
 
 def server_env() -> dict[str, str]:
     """This process's environment with :data:`SERVER_ENV` for an ``mlflow server`` child."""
-    import os
 
     return {**os.environ, **SERVER_ENV}
 
@@ -127,13 +133,15 @@ def server_env() -> dict[str, str]:
 def serve_ui(
     cmd: Sequence[str],
     on_ready: Callable[[Any], None] | None = None,
+    env: Mapping[str, str] | None = None,
     *,
     log: Path | None = None,
 ) -> int:
     """Run the MLflow server ``cmd`` until it exits, Ctrl-C, SIGTERM or SIGHUP; its exit code.
 
     The server's output (access logs, warnings) goes to ``log`` when given,
-    never to the terminal, and it runs with :data:`SERVER_ENV`.
+    never to the terminal, and it runs with :data:`SERVER_ENV` and ``env``
+    (e.g. a backend URI with a password, kept off the command line).
     ``on_ready(server)`` runs once the server is started (e.g. to wait until it
     answers and print its address); a signal during it stops the server too.
     On a signal the server and every process under it are stopped before
@@ -154,7 +162,7 @@ def serve_ui(
             stdin=subprocess.DEVNULL,
             stdout=out,
             stderr=subprocess.STDOUT if out is not None else None,
-            env=server_env(),
+            env={**server_env(), **(env or {})},
         )
         try:
             if on_ready is not None:
@@ -255,7 +263,7 @@ def run_ui(
     url = runs_url(base, exp_id, view)
     tracked = "" if exp_id is not None else " (nothing tracked yet: submit first)"
     if cmd is None:
-        echo(f"runs of {cfg.name} on {cfg.tracking_uri}: {url}{tracked}")
+        echo(f"runs of {cfg.name} on {redact(cfg.tracking_uri)}: {redact(url)}{tracked}")
         if open_browser:
             webbrowser.open(url)
         return 0
@@ -280,7 +288,9 @@ def run_ui(
         if open_browser:
             webbrowser.open(url)
 
-    code = serve_ui(cmd, on_ready=ready, log=log)
+    hidden = "--backend-store-uri" not in cmd
+    env = {"MLFLOW_BACKEND_STORE_URI": cfg.tracking_uri} if hidden else None
+    code = serve_ui(cmd, on_ready=ready, env=env, log=log)
     if failed:
         say(f"error: the MLflow server stopped before answering; its log {log} ends:\n{failed[0]}")
         return 1

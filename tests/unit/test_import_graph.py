@@ -28,6 +28,8 @@ LAYER_OF_TOP = {
     "choices": "core",
     "provenance": "core",
     "messages": "core",
+    "credentials": "core",
+    "drift": "core",
     "kernels": "kernels",
     "params": "model",
     "model": "model",

@@ -9,7 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from cascadesweep.cli import app
-from cascadesweep.sweep.tracking import VIEW_COLUMNS, runs_view_state, short_run_name
+from cascadesweep.sweep.plan import short_run_name
+from cascadesweep.sweep.tracking import VIEW_COLUMNS, runs_view_state
 
 
 def test_run_names_are_short_and_tell_the_rules_apart():
