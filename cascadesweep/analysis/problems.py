@@ -74,6 +74,8 @@ class ProblemCode(StrEnum):
 
 #: The severity of each code.
 SEVERITY: dict[ProblemCode, Severity] = {
+    # the numbers stand for the recording as it was, a time average over a transient
+    ProblemCode.DRIFTING_STATE: Severity.WARNING,
     ProblemCode.FEW_AVALANCHES: Severity.UNRELIABLE,
     ProblemCode.SINGLE_RUN: Severity.UNRELIABLE,
     ProblemCode.FEW_RUNS_PER_CURVE: Severity.UNRELIABLE,
