@@ -1,4 +1,4 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the test tiers (tests/fixtures/tiers.py, docs/testing.md)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,63 @@ import pytest
 _FIXTURES = str(Path(__file__).resolve().parent / "fixtures")
 if _FIXTURES not in sys.path:  # helper modules of tests/fixtures/ import by their plain names
     sys.path.insert(0, _FIXTURES)
+
+from numba_warmup import configure_numba_cache, warm_numba  # noqa: E402
+from tiers import TIERS, resolve_tier  # noqa: E402
+
+TESTS = Path(__file__).resolve().parent
+
+#: Every test collected in this process (before ``-m`` deselects any) and its tiers.
+TIERS_SEEN = pytest.StashKey[dict[str, tuple[str, ...]]]()
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--all",
+        action="store_true",
+        dest="all_tiers",
+        help="run every tier (default, integration, distributed, slow, quality), as CI does; "
+        "without it `pytest` runs the default tier (docs/testing.md)",
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("all_tiers"):
+        config.option.markexpr = ""  # addopts' `-m default` no longer selects
+    configure_numba_cache(config)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    warm_numba(session.config)
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects: every collected test gets its tier
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Give each test exactly its tier's marker; record every test's tiers for test_tiers.py.
+
+    The tier markers a test inherits are replaced by the one it resolves to, so that
+    ``-m integration`` does not select a distributed test marked ``integration`` as well.
+    """
+    seen: dict[str, tuple[str, ...]] = {}
+    for item in items:
+        try:
+            parts = item.path.resolve().relative_to(TESTS).parts
+        except ValueError:
+            parts = ()
+        seen[item.nodeid] = resolve_tier(parts, (m.name for m in item.iter_markers()))
+    for item in items:
+        for node in item.listchain():
+            node.own_markers[:] = [m for m in node.own_markers if m.name not in TIERS]
+    for item in items:
+        for tier in seen[item.nodeid]:
+            item.add_marker(tier)
+    config.stash[TIERS_SEEN] = seen
+
+
+@pytest.fixture(scope="session")
+def collected_tiers(request: pytest.FixtureRequest) -> dict[str, tuple[str, ...]]:
+    """Every test collected in this process and its tiers (see pytest_collection_modifyitems)."""
+    return request.config.stash[TIERS_SEEN]
 
 REPO = Path(__file__).resolve().parents[1]
 TREX_LOCUSTS = (REPO / ".." / "shared" / "data" / "trex-locusts-15").resolve()
