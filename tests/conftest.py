@@ -69,6 +69,7 @@ def collected_tiers(request: pytest.FixtureRequest) -> dict[str, tuple[str, ...]
     """Every test collected in this process and its tiers (see pytest_collection_modifyitems)."""
     return request.config.stash[TIERS_SEEN]
 
+
 REPO = Path(__file__).resolve().parents[1]
 TREX_LOCUSTS = (REPO / ".." / "shared" / "data" / "trex-locusts-15").resolve()
 

@@ -31,6 +31,7 @@ from sweep_helpers import (
     VOLATILE,
     assert_same_run,
     cli,
+    cli_process,
     free_port,
     group_files,
     reference_store,
@@ -224,7 +225,8 @@ def test_wrong_credentials_fail_before_any_run(tmp_path, s3, which, monkeypatch)
     path = _s3_sweep(tmp_path, s3, bucket)
     env = {**os.environ}
     env["AWS_ACCESS_KEY_ID" if which == "key" else "AWS_SECRET_ACCESS_KEY"] = "WRONG0123456789"
-    proc = cli("submit", str(path), "--no-progress", env=env)
+    # its own process: s3fs caches file systems with the credentials they were made with
+    proc = cli_process("submit", str(path), "--no-progress", env=env)
     assert proc.returncode == 2, proc.stderr
     assert f"store: cannot write s3://{bucket}/sweeps/tiny.zarr: access denied" in proc.stderr
     assert "check the credentials" in proc.stderr and "AWS_SECRET_ACCESS_KEY" in proc.stderr
