@@ -37,6 +37,7 @@ def pytest_configure(config: pytest.Config) -> None:
     configure_numba_cache(config)
 
 
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's controller starts its workers
 def pytest_sessionstart(session: pytest.Session) -> None:
     warm_numba(session.config)
 

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_helpers import free_port, mlflow_cmd, running, wait_for_http
 from tracks_helpers import independent_turners, walk_from_turns
 from typer.testing import CliRunner
 
@@ -29,42 +28,39 @@ def _mlflow_runs(uri: str, experiment: str) -> list:
 
 
 @pytest.mark.integration
-def test_tracking_to_a_real_mlflow_server(tmp_path: Path, rng: np.random.Generator):
-    """A separately started `mlflow server` on 127.0.0.1 receives the run (stopped by PID)."""
+def test_tracking_to_a_real_mlflow_server(
+    tmp_path: Path, rng: np.random.Generator, mlflow_server: str
+):
+    """The session's separately started `mlflow server` on 127.0.0.1 receives the run."""
     pos = walk_from_turns(rng, independent_turners(rng, 3000, 6, 0.2))
     np.save(tmp_path / "group.npy", pos)
-    port = free_port()
-    root = tmp_path / "server"
-    root.mkdir()
-    with running(mlflow_cmd(port, root), root / "server.log") as proc:
-        wait_for_http(f"http://127.0.0.1:{port}/health", proc, timeout=120)
-        uri = f"http://127.0.0.1:{port}"
-        res = CliRunner().invoke(
-            app,
-            [
-                "tracks",
-                "analyse",
-                str(tmp_path / "group.npy"),
-                "--fps",
-                "25",
-                "--out",
-                str(tmp_path / "out"),
-                "--tracking-uri",
-                uri,
-                "--experiment",
-                "fish",
-                "--no-figures",
-                "--thresholds",
-                "0.2:0.5:4",
-                "--interval",
-                "0.2,0.4",
-                "--n-boot",
-                "0",
-            ],
-            catch_exceptions=False,
-        )
-        assert res.exit_code == 0, res.output
-        runs = _mlflow_runs(uri, "fish")
-        assert len(runs) == 1 and runs[0].info.status == "FINISHED"
-        assert runs[0].data.params["fps"] == "25.0"
+    uri = mlflow_server
+    res = CliRunner().invoke(
+        app,
+        [
+            "tracks",
+            "analyse",
+            str(tmp_path / "group.npy"),
+            "--fps",
+            "25",
+            "--out",
+            str(tmp_path / "out"),
+            "--tracking-uri",
+            uri,
+            "--experiment",
+            "fish",
+            "--no-figures",
+            "--thresholds",
+            "0.2:0.5:4",
+            "--interval",
+            "0.2,0.4",
+            "--n-boot",
+            "0",
+        ],
+        catch_exceptions=False,
+    )
+    assert res.exit_code == 0, res.output
+    runs = _mlflow_runs(uri, "fish")  # no other test of the session logs to "fish"
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED"
+    assert runs[0].data.params["fps"] == "25.0"
     assert not (tmp_path / "out" / "mlflow.db").exists()  # nothing tracked locally
