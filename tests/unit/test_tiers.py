@@ -85,3 +85,11 @@ def test_a_selected_test_carries_only_its_own_tier_marker(request, collected_tie
     (tier,) = collected_tiers[request.node.nodeid]
     assert tier == "default"
     assert [m.name for m in request.node.iter_markers() if m.name in TIERS] == ["default"]
+
+
+def test_ci_runs_the_readme_test_command_and_it_runs_every_tier():
+    readme = (ROOT / "README.md").read_text()
+    command = next(line for line in readme.splitlines() if "pip install -q -e '.[test]'" in line)
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert command in ci, "the README's test command is not .ci/run's"
+    assert command.endswith("python -m pytest --all -n auto --dist loadfile"), command

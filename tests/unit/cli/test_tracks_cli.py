@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
+from sweep_helpers import cli
 from typer.testing import CliRunner
 
 from cascadesweep.analysis.trajectories import TrajectoryWarning
@@ -84,8 +84,7 @@ def test_analyse_shared_trex_end_to_end(trex_locusts: Path, tmp_path: Path):
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    cmd = [sys.executable, "-m", "cascadesweep.cli", "tracks", "analyse", *args]
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=120)
+    return cli("tracks", "analyse", *args, cwd=cwd)  # the console script's main(), in-process
 
 
 def test_bad_input_exit_code_and_nothing_written(tmp_path: Path):

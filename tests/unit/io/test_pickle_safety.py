@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sweep_helpers import cli
 from test_tracks_bad_input import Payload, write_pickle_payload
 
 from cascadesweep.io import PickleRefused, TrajectoryError, detect_format, load_trajectories
@@ -25,7 +26,7 @@ CLI = [sys.executable, "-m", "cascadesweep.cli"]
 
 
 def _run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
+    return cli(*args, cwd=cwd)  # the console script's main(), in this process
 
 
 def test_the_crafted_payload_is_real(tmp_path: Path) -> None:

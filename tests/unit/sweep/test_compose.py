@@ -22,6 +22,7 @@ def _published(service: dict) -> list[str]:
     return out
 
 
+@pytest.mark.compose  # runs docker-compose itself: an external program
 def test_docker_compose_config_passes():
     exe = shutil.which("docker-compose")
     if exe is None:

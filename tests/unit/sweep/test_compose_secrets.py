@@ -25,12 +25,14 @@ def _config(env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     )  # fmt: skip
 
 
+@pytest.mark.compose  # runs docker-compose itself: an external program
 def test_compose_refuses_to_start_without_a_password() -> None:
     proc = _config({})
     assert proc.returncode != 0
     assert "POSTGRES_PASSWORD" in proc.stderr
 
 
+@pytest.mark.compose  # runs docker-compose itself: an external program
 def test_the_password_given_reaches_postgres_and_mlflow() -> None:
     proc = _config({"POSTGRES_PASSWORD": "a-real-secret"})
     assert proc.returncode == 0, proc.stderr
