@@ -43,5 +43,6 @@ def mlflow_server(tmp_path_factory):
     root = tmp_path_factory.mktemp("mlflow-server")
     port = free_port()
     with running(mlflow_cmd(port, root), root / "server.log") as proc:
-        wait_for_http(f"http://127.0.0.1:{port}/health", proc)
+        # readiness only: its first start took over 90 s beside a sweep and other test runs
+        wait_for_http(f"http://127.0.0.1:{port}/health", proc, timeout=300)
         yield f"http://127.0.0.1:{port}"
