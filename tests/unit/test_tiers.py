@@ -92,4 +92,10 @@ def test_ci_runs_the_readme_test_command_and_it_runs_every_tier():
     command = next(line for line in readme.splitlines() if "pip install -q -e '.[test]'" in line)
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert command in ci, "the README's test command is not .ci/run's"
-    assert command.endswith("python -m pytest --all -n auto --dist loadfile"), command
+    assert command.endswith("python -m pytest --all"), command
+
+
+def test_pytest_runs_the_default_tier_on_every_core(pytestconfig):
+    addopts = pytestconfig.getini("addopts")
+    assert "-m" in addopts and addopts[addopts.index("-m") + 1] == "default"
+    assert addopts[addopts.index("-n") + 1] == "auto" and "loadfile" in addopts

@@ -253,6 +253,7 @@ def test_track_figures(track_result):
         _renders(fig)
 
 
+@pytest.mark.integration  # real processes (the thing tested): not the default tier
 def test_plotting_never_imports_pyplot():
     code = (
         "import sys, numpy as np\n"

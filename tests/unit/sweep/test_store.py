@@ -183,6 +183,7 @@ def test_reader_never_sees_a_partial_run_while_a_writer_works(tmp_path):
     assert seen  # the reader did read runs while they were being added
 
 
+@pytest.mark.integration  # real processes (the thing tested): not the default tier
 def test_a_writer_killed_mid_write_leaves_only_complete_runs(tmp_path):
     root = tmp_path / "s.zarr"
     script = tmp_path / "writer.py"

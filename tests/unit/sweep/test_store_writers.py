@@ -84,6 +84,7 @@ WRITER = textwrap.dedent(
 )
 
 
+@pytest.mark.integration  # real processes (the thing tested): not the default tier
 def test_racing_writer_processes_of_the_same_keys_all_verify(tmp_path):
     """Six processes write the same 20 keys at once, with different timings: every key ends
     complete and verified, no writer fails, nothing is left in the store's temporaries."""
@@ -207,6 +208,7 @@ def test_a_schema_1_run_is_still_read_with_rule_labels(tmp_path):
     assert up.attrs["schema_version"] == 2 and up.attrs["upgraded_from_schema"] == 1
 
 
+@pytest.mark.integration  # real processes (the thing tested): not the default tier
 @pytest.mark.parametrize("n", [2])
 def test_two_clients_computing_one_run_compute_it_once(tmp_path, n):
     """Two worker processes handed the same run at the same instant: one computes, the
