@@ -62,6 +62,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         for tier in seen[item.nodeid]:
             item.add_marker(tier)
+            item.user_properties.append(("tier", tier))  # in --junitxml reports
     config.stash[TIERS_SEEN] = seen
 
 
