@@ -30,7 +30,6 @@ from sweep_helpers import (
     BIN,
     VOLATILE,
     assert_same_run,
-    cli,
     cli_process,
     free_port,
     group_files,
@@ -49,6 +48,10 @@ from cascadesweep.sweep.plan import plan_runs
 from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
+
+# Every command in its own process, as users run them: s3fs caches file systems (with their
+# credentials and connections) per process, which in-process calls would share.
+cli = cli_process
 
 HANG_PRELOAD = Path(__file__).resolve().parents[1] / "fixtures" / "hang_before_marker.py"
 
@@ -225,8 +228,7 @@ def test_wrong_credentials_fail_before_any_run(tmp_path, s3, which, monkeypatch)
     path = _s3_sweep(tmp_path, s3, bucket)
     env = {**os.environ}
     env["AWS_ACCESS_KEY_ID" if which == "key" else "AWS_SECRET_ACCESS_KEY"] = "WRONG0123456789"
-    # its own process: s3fs caches file systems with the credentials they were made with
-    proc = cli_process("submit", str(path), "--no-progress", env=env)
+    proc = cli("submit", str(path), "--no-progress", env=env)
     assert proc.returncode == 2, proc.stderr
     assert f"store: cannot write s3://{bucket}/sweeps/tiny.zarr: access denied" in proc.stderr
     assert "check the credentials" in proc.stderr and "AWS_SECRET_ACCESS_KEY" in proc.stderr
