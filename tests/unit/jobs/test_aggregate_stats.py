@@ -80,6 +80,7 @@ def _same(a, b) -> None:
             assert va == vb or (va != va and vb != vb), (ra["rule"], ra["selection"], k, va, vb)
 
 
+@pytest.mark.slow  # the default tier's heaviest (65 s of test time at load 8): in CI, not `pytest`
 @pytest.mark.parametrize(
     "selection, window", [("all", None), ("induced", "auto"), ("first", "auto"), ("induced", 8)]
 )
@@ -116,6 +117,7 @@ def test_run_statistics_round_trip_and_bad_cache_entries(sweep: Path):
     assert cache.read(key, "c2.5", "induced", 7, content) is None
 
 
+@pytest.mark.slow  # the whole report twice on the module's sweep: in CI, not in `pytest`
 @pytest.mark.parametrize("selection", ["all", "induced"])
 def test_report_numbers_equal_the_catalogue_path(sweep: Path, tmp_path: Path, selection):
     """The report draws its finite-size rows from per-run statistics: today's numbers."""
