@@ -6,10 +6,18 @@ nav:
   - index.md
   - getting-started.md
   - How-to guides: how-to
+  - overrides.md
+  - ui.md
   - Concepts: concepts
+  - avalanche_definitions.md
+  - verdicts.md
   - Reference: reference
+  - glossary.md
+  - credentials.md
+  - import_export.md
   - Results: results.md
   - benchmarks.md
+  - testing.md
   - glob: "*"               # every page or folder added later, alphabetically
     ignore_no_matches: true
   - about.md

@@ -30,7 +30,7 @@ from sweep_helpers import (
     BIN,
     VOLATILE,
     assert_same_run,
-    cli,
+    cli_process,
     free_port,
     group_files,
     reference_store,
@@ -48,6 +48,10 @@ from cascadesweep.sweep.plan import plan_runs
 from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
+
+# Every command in its own process, as users run them: s3fs caches file systems (with their
+# credentials and connections) per process, which in-process calls would share.
+cli = cli_process
 
 HANG_PRELOAD = Path(__file__).resolve().parents[1] / "fixtures" / "hang_before_marker.py"
 

@@ -26,7 +26,7 @@ import typer
 from cascadesweep.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.quality]  # a static check of the docs
 # HTML and inline-SVG elements; any other tag in a page is prose the browser would swallow
 # (`<store>` outside code is an unknown element, `<s>(t)` starts a strikethrough)
 HTML_TAGS = set(
