@@ -117,7 +117,7 @@ def test_sweep_and_aggregation_read_back_through_the_rest_api(tmp_path, stack):
     # the sweep file as its parent's artifact, byte for byte
     pid = parent["info"]["run_id"]
     names = {f["path"] for f in _artifacts(base, pid, "config")}
-    assert names == {"config/pgagg.yaml", "config/resolved.json"}
+    assert names == {"config/pgagg.yaml", "config/resolved.json", "config/overrides.txt"}
     assert _artifact(base, pid, "config/pgagg.yaml") == path.read_bytes()
     # the aggregation: one child per (eta, rule), its exponents those of the table it wrote
     (child,) = by_role["aggregate"]

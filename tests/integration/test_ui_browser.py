@@ -95,17 +95,22 @@ def test_printed_url_shows_the_runs_table_in_chromium(tmp_path: Path) -> None:
         url = found.group(1)
         assert "workflowType=machine_learning" in url and "/runs" in url, url
         wait_for_http(f"http://127.0.0.1:{port}/health", ui, timeout=180)
-        text = ""
+        text = dom = ""
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:
-            text = _visible_text(_render(browser, url, tmp_path / "profile"))
+            dom = _render(browser, url, tmp_path / "profile")
+            text = _visible_text(dom)
             if CELL_RUN in text and tau_s in text:
                 break
         assert "Send your first trace" not in text
         assert CELL_RUN in text, text[-3000:]
         assert tau_s in text, (tau_s, text[-3000:])
         assert "η0.2 c2.5 all" in text  # the aggregate run, its rule and selection readable
-        assert "tau_s_err" in text and "D_sys" in text  # the errors' columns of the saved view
+        # the saved view's error columns: the table renders the columns within the window
+        # (ag-grid virtualises the others), so the first exponent's statistical and
+        # systematic errors, by their column ids
+        for column in ("D", "D_err", "D_sys"):
+            assert f'col-id="metrics.`{column}`"' in dom, column
     finally:
         if ui.poll() is None:
             ui.send_signal(signal.SIGTERM)  # `ui` stops its MLflow server and workers
