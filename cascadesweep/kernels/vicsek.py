@@ -357,6 +357,13 @@ def _leader_candidates(x, y, ls, L, r_list, cand):
 
 
 @njit(cache=True, inline="always")
+def _wrap(v, L):
+    """A coordinate moved by less than L back into [0, L) (branch-free selects)."""
+    v = v + L if v < 0.0 else v
+    return v - L if v >= L else v
+
+
+@njit(cache=True, inline="always")
 def _update_one(
     i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale, chord2, approx, new_heading
 ):
@@ -394,14 +401,8 @@ def _update_one(
     approx[i] = phi * bin_scale
     mx = cnew if new_heading else ci  # a select: the loop stays branch-free
     my = snew if new_heading else si
-    xx = x[i] + v0 * mx
-    yy = y[i] + v0 * my
-    xx = xx + L if xx < 0.0 else xx
-    xx = xx - L if xx >= L else xx
-    yy = yy + L if yy < 0.0 else yy
-    yy = yy - L if yy >= L else yy
-    x[i] = xx
-    y[i] = yy
+    x[i] = _wrap(x[i] + v0 * mx, L)
+    y[i] = _wrap(y[i] + v0 * my, L)
     c[i] = cnew
     s[i] = snew
 
@@ -656,12 +657,8 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
             approx, new_heading,
         )  # fmt: skip
         if has_leader and new_heading:
-            xl = xl + L if xl < 0.0 else xl
-            xl = xl - L if xl >= L else xl
-            yl = yl + L if yl < 0.0 else yl
-            yl = yl - L if yl >= L else yl
-            x[ls] = xl
-            y[ls] = yl
+            x[ls] = _wrap(xl, L)
+            y[ls] = _wrap(yl, L)
         for e in range(n_cand):  # clear the flags (positions have moved: no distance test)
             leader_flag[cand[e]] = 0
         if has_leader:  # the leader keeps its heading
