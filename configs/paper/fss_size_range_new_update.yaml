@@ -7,6 +7,7 @@
 # The warm-up is measured, not assumed: docs/results.md, "Stationarity".
 #   nice cascadesweep submit configs/paper/fss_size_range_new_update.yaml --scale eta0.2
 #   nice cascadesweep submit configs/paper/fss_size_range_new_update.yaml
+#   nice cascadesweep submit configs/paper/fss_size_range_new_update.yaml --scale beyond
 #   cascadesweep status configs/paper/fss_size_range_new_update.yaml
 #   cascadesweep report configs/paper/fss_size_range_new_update.yaml --out reports/fss_new
 name: paper-fss-size-range-new-update
@@ -46,6 +47,11 @@ scales:
   small-sizes:
     grid:
       L: [64, 48, 32, 24, 16]
+  beyond:                     # issue 21 item 7: L = 320 and 440 beside the paper's sizes, eta = 0.2
+    grid:                     # 5e3 induced avalanches per cell under both rules
+      L: [440, 320, 220, 160, 128, 96, 64, 48, 32, 24, 16]
+      eta: [0.2]
+      target_avalanches: {c2.5: 5000, c2.8: 5000}
   paper:                      # the paper's statistics: 10^5 induced avalanches per cell and rule
     grid:
       target_avalanches: 100000

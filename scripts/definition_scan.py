@@ -1,0 +1,165 @@
+"""The avalanche-definition scan of docs/results.md: Table I under every reading a store allows.
+
+Runs ``cascadesweep aggregate`` (the command users run, so the numbers are the command's)
+once per (min_active, merge_gap, selection, smallest L), reads each exponents table it
+writes next to the store, and writes ``scan.csv``, ``scan.md`` and ``definition_scan.png``
+(z and D against merge_gap) into ``--out``::
+
+    .venv/bin/python scripts/definition_scan.py configs/paper/fss_size_range_new_update.yaml \
+        --out reports/scan_new --min-active 1 2 --merge-gap 0 1 2 5 10 \
+        --selection induced first response --lmin 16 48
+
+Every aggregation of one definition after the first reads the per-run statistics the
+first one cached in the store, so a scan costs one statistics pass per definition.
+``min_active`` >= 2 needs runs that kept every frame's active counts (``trace_frames``
+equal to the recording); the command says so and stops otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+EXPONENTS = ("tau_s", "D", "tau_t", "z")
+PAPER = {  # Table I of the paper: (eta, rule) -> exponent -> value
+    (0.2, "c2.5"): {"tau_s": 1.73, "D": 2.01, "tau_t": 4.03, "z": 0.39},
+    (0.2, "c2.8"): {"tau_s": 0.99, "D": 2.06, "tau_t": 0.26, "z": 0.50},
+    (0.3, "c2.5"): {"tau_s": 1.69, "D": 2.01, "tau_t": 3.49, "z": 0.42},
+    (0.3, "c2.8"): {"tau_s": 1.04, "D": 2.03, "tau_t": 0.57, "z": 0.52},
+}
+
+
+def _sizes(config: Path, scale: str | None) -> list[int]:
+    """The grid's sizes (the scale's if it sets them)."""
+    doc = yaml.safe_load(config.read_text())
+    grid = dict(doc["grid"])
+    if scale:
+        grid |= (doc.get("scales") or {}).get(scale, {}).get("grid", {})
+    return sorted(int(x) for x in grid["L"])
+
+
+def _aggregate(args: argparse.Namespace, k: int, g: int, sel: str, lmin: int) -> list[dict]:
+    """One ``cascadesweep aggregate`` call; its exponents table's rows."""
+    sizes = [L for L in _sizes(args.config, args.scale) if L >= lmin]
+    cmd = [
+        str(Path(sys.executable).with_name("cascadesweep")), "aggregate", str(args.config),
+        "--no-track", "--selection", sel, "--min-active", str(k), "--merge-gap", str(g),
+        "--n-boot", str(args.n_boot), "--collapse-boot", "0",
+        "--set", f"grid.L={sizes}",
+    ]  # fmt: skip
+    if args.scale:
+        cmd += ["--scale", args.scale]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    table = next(
+        line.split("exponents table: ", 1)[1].strip()
+        for line in (done.stdout + done.stderr).splitlines()
+        if "exponents table: " in line
+    )
+    return json.loads(Path(table).with_suffix(".json").read_text())["rows"]
+
+
+def _pm(row: dict, name: str) -> str:
+    v = row.get(name)
+    if v is None or v != v:
+        return "-"
+    err, sys_ = (row.get(name + s, float("nan")) for s in ("_err", "_sys"))
+    return f"{v:.2f} ± {err:.2f} ± {sys_:.2f}"
+
+
+def _figure(rows: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = sorted({(r["eta"], r["rule"]) for r in rows})
+    fig, axes = plt.subplots(2, len(cells), figsize=(3.2 * len(cells), 5.6), squeeze=False)
+    colours = {"induced": "C0", "first": "C1", "response": "C2", "all": "C3"}
+    styles = {}
+    for col, (eta, rule) in enumerate(cells):
+        for ax, name in zip(axes[:, col], ("z", "D"), strict=True):
+            paper = PAPER.get((eta, rule), {}).get(name)
+            if paper is not None:
+                ax.axhspan(paper - 0.05, paper + 0.05, color="0.85", zorder=0)
+            keys = sorted({(r["selection"], r["lmin"], r["min_active"]) for r in rows})
+            for sel, lmin, k in keys:
+                pts = sorted(
+                    (
+                        r["merge_gap"],
+                        r.get(name),
+                        r.get(f"{name}_err", 0.0),
+                        r.get(f"{name}_sys", 0.0),
+                    )
+                    for r in rows
+                    if (r["eta"], r["rule"], r["selection"], r["lmin"], r["min_active"])
+                    == (eta, rule, sel, lmin, k)
+                )
+                pts = [p for p in pts if p[1] is not None and p[1] == p[1]]
+                if not pts:
+                    continue
+                g, v, e, s = zip(*pts, strict=True)
+                tot = [(a * a + b * b) ** 0.5 for a, b in zip(e, s, strict=True)]
+                ls = styles.setdefault((lmin, k), ["-", "--", ":", "-."][len(styles) % 4])
+                ax.errorbar(g, v, yerr=tot, color=colours.get(sel, "k"), ls=ls, marker="o",
+                            ms=3, capsize=2, label=f"{sel}, L≥{lmin}, k={k}")  # fmt: skip
+            ax.set_xscale("symlog", linthresh=1)
+            ax.set_xlabel("merge_gap g (quiet frames)")
+            ax.set_ylabel(name)
+            ax.set_title(f"η = {eta:g}, {rule}", fontsize=9)
+    axes[0, -1].legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    fig.savefig(out / "definition_scan.png", dpi=120)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("config", type=Path)
+    p.add_argument("--scale")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--min-active", type=int, nargs="+", default=[1])
+    p.add_argument("--merge-gap", type=int, nargs="+", default=[0, 1, 2, 5, 10])
+    p.add_argument("--selection", nargs="+", default=["induced", "first", "response"])
+    p.add_argument("--lmin", type=int, nargs="+", default=[16, 48])
+    p.add_argument("--n-boot", type=int, default=100)
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for k in args.min_active:
+        for g in args.merge_gap:
+            for sel in args.selection:
+                for lmin in args.lmin:
+                    for row in _aggregate(args, k, g, sel, lmin):
+                        rows.append(row | {"lmin": lmin})
+                    print(f"min_active={k} merge_gap={g} {sel} L>={lmin}: done", flush=True)
+    cols = ["lmin", "eta", "rule", "selection", "min_active", "merge_gap", "n_avalanches"]
+    cols += [f"{e}{s}" for e in EXPONENTS for s in ("", "_err", "_sys")]
+    with open(args.out / "scan.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    lines = [
+        "| L_min | η | rule | selection | k | g | avalanches | τ_s | D | τ_t | z |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['lmin']} | {r['eta']:g} | {r['rule']} | {r['selection']} | {r['min_active']}"
+            f" | {r['merge_gap']} | {r['n_avalanches']} | "
+            + " | ".join(_pm(r, e) for e in EXPONENTS)
+            + " |"
+        )
+    (args.out / "scan.md").write_text("\n".join(lines) + "\n")
+    _figure(rows, args.out)
+    print(f"wrote {args.out / 'scan.md'}, scan.csv, definition_scan.png")
+
+
+if __name__ == "__main__":
+    main()
