@@ -11,7 +11,13 @@ the same run: the first stretch.
 
 Usage::
 
-    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_condensation.py [--L 32] [--steps 200000]
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_condensation.py [--L 32] \
+        [--steps 200000] [--position-update current|new]
+
+Issue 21's long probes (does the flock ever stop condensing?)::
+
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_condensation.py --L 64 --steps 1000000 \
+        --stretches 20 --eta 0.2 --position-update current
 """
 
 from __future__ import annotations
@@ -42,18 +48,27 @@ def main() -> None:
     ap.add_argument("--eta", type=float, default=0.2)
     ap.add_argument("--steps", type=int, default=200_000)
     ap.add_argument("--stretches", type=int, default=10)
+    ap.add_argument("--position-update", choices=["current", "new"], default="current")
     args = ap.parse_args()
     p = make_params(
-        L=args.L, eta=args.eta, steps=args.steps, warmup=5000, threshold_factors=(2.5, 2.8)
+        L=args.L,
+        eta=args.eta,
+        steps=args.steps,
+        warmup=5000,
+        threshold_factors=(2.5, 2.8),
+        position_update=args.position_update,
     )
     sim = Simulation(p)
     sim.advance(1)  # compile
     sim.advance(4999)
     n = p.n_particles
     chunk = args.steps // args.stretches
-    print(f"{_cpu()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, one thread")
-    print("| steps | M updates / CPU s | neighbours within R | rate / first stretch |")
-    print("|---|---|---|---|")
+    print(
+        f"{_cpu()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, "
+        f"position update {args.position_update}, one thread"
+    )
+    print("| steps | M updates / CPU s | neighbours within R | polarization | rate / first |")
+    print("|---|---|---|---|---|")
     first = None
     for i in range(args.stretches):
         t0 = time.process_time()
@@ -62,7 +77,10 @@ def main() -> None:
         first = first or rate
         pos = np.stack([sim.x, sim.y], axis=1) % args.L
         nb = cKDTree(pos, boxsize=args.L).query_ball_point(pos, p.R, return_length=True).mean()
-        print(f"| {5000 + (i + 1) * chunk} | {rate:.1f} | {nb - 1:.1f} | {rate / first:.2f} |")
+        pol = float(np.hypot(sim.c.mean(), sim.s.mean()))
+        step = 5000 + (i + 1) * chunk
+        row = f"| {step} | {rate:.1f} | {nb - 1:.2f} | {pol:.3f} | {rate / first:.2f} |"
+        print(row, flush=True)
 
 
 if __name__ == "__main__":
