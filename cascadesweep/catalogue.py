@@ -1,4 +1,4 @@
-"""The avalanche catalogue: one xarray Dataset per run (DESIGN.md, "The catalogue").
+"""The avalanche catalogue: one xarray Dataset per run (docs/concepts/catalogue.md).
 
 Layout of one run's catalogue (schema version 2)
 ------------------------------------------------

@@ -573,7 +573,7 @@ def simulate(
     Returns
     -------
     xarray.Dataset
-        The catalogue (DESIGN.md, "The catalogue"). Its data are bit-identical
+        The catalogue (docs/concepts/catalogue.md). Its data are bit-identical
         for the same parameters; ``kernel_seconds`` and
         ``particle_updates_per_second`` in the attrs are timings.
 

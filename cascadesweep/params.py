@@ -30,7 +30,7 @@ MAX_PARTICLES = 20_000_000  # ~4 GB of kernel state
 
 
 class Variant(StrEnum):
-    """Model variants (DESIGN.md, "The model")."""
+    """Model variants (docs/concepts/model.md)."""
 
     STANDARD = "standard"  # no leader
     FIXED_LEADER = "fixed_leader"  # leader never perturbed
@@ -49,7 +49,7 @@ class Variant(StrEnum):
 
 
 class PositionUpdate(StrEnum):
-    """Which heading moves a particle (DESIGN's model step 3; docs/model.md).
+    """Which heading moves a particle (docs/concepts/model.md, step 3).
 
     ``current``: ``r(t+1) = r(t) + v0 e(t)``, the paper's Eq. 1 (the default:
     every run stored before the option existed is of this model). ``new``:

@@ -14,7 +14,6 @@ nav:
   - Reference: reference
   - glossary.md
   - credentials.md
-  - import_export.md
   - Results: results.md
   - benchmarks.md
   - testing.md

@@ -1,6 +1,6 @@
 """What counts as one avalanche: ``min_active`` k, ``merge_gap`` g, a ``response`` per perturbation.
 
-The kernel records avalanches under one definition (DESIGN.md, "Avalanches"):
+The kernel records avalanches under one definition (docs/concepts/model.md, "Avalanches"):
 a frame is *active* when at least one follower turns by more than the
 threshold, and an avalanche is a maximal run of active frames. The paper
 leaves two choices open (its fish text asks for "more than one" active

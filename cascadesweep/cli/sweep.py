@@ -348,7 +348,7 @@ def provenance_lines(report: object) -> list[str]:
     if added:
         out.append(
             "digests prove the bytes arrived intact, not that the runs are what their keys "
-            "name; `--verify-physics` re-simulates a sample (docs/import_export.md)"
+            "name; `--verify-physics` re-simulates a sample (docs/how-to/move-results.md)"
         )
     return out
 

@@ -1,7 +1,7 @@
 """Streaming avalanche detector, shared by the model kernels and tracked data.
 
 One frame at a time, for ``K`` thresholds at once, the detector turns active
-counts into avalanche records (DESIGN.md, "Avalanches"):
+counts into avalanche records (docs/concepts/model.md, "Avalanches"):
 
 * a frame is *active* for threshold ``k`` when ``counts[k] > 0``;
 * an avalanche is a maximal run of active frames; its duration is the number

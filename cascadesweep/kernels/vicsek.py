@@ -1,6 +1,6 @@
 """Vicsek model with a (perturbed) global leader: one step and the run loop (Numba, pure).
 
-The step (DESIGN.md, "The model"; the paper's Methods, "Vicsek model with
+The step (docs/concepts/model.md, "One step"; the paper's Methods, "Vicsek model with
 leadership"), from ``(r(t), theta(t))`` to ``t + 1``:
 
 1. on a perturbation step the leader's heading turns by Delta (switching:
@@ -17,7 +17,7 @@ leadership"), from ``(r(t), theta(t))`` to ``t + 1``:
    moves with the heading it keeps, the same under both;
 4. turning angle of every follower ``phi_i = |wrap(theta_i(t+1) - theta_i(t))|``.
 
-How it is computed (results agree with a direct O(N^2) evaluation to ~1e-15,
+How it is computed (results agree with a direct O(N^2) evaluation within 1e-12,
 ``tests/unit/kernels/test_vicsek.py``):
 
 * headings are stored as unit vectors ``(c, s) = (cos theta, sin theta)``, so

@@ -33,7 +33,7 @@ its summary recomputed; with ``verify`` a sample is re-simulated and compared
 bit for bit (:mod:`cascadesweep.sweep.reproduce`). A run that fails is refused
 by name and the others import; each accepted run is written through the
 store's atomic path, so nothing is half-written; a run already present under
-its key is kept (same key, same run). See ``docs/import_export.md``.
+its key is kept (same key, same run). See ``docs/how-to/move-results.md``.
 """
 
 from __future__ import annotations

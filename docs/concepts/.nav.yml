@@ -1,6 +1,6 @@
 nav:
   - model.md
-  - model-definition.md
+  - catalogue.md
   - scaling-analysis.md
   - aggregation-jobs.md
   - sweep-service.md

@@ -1,6 +1,6 @@
 """The package's import graph, read from the source with ``ast``: layers run downhill, no cycles.
 
-DESIGN.md, "Layout": cli -> jobs -> analysis, sweep -> model -> kernels;
+docs/about.md, "Layers": cli -> jobs -> analysis, sweep -> model -> kernels;
 kernels stay pure (Numba only there), analysis stays pure (no store, no
 files, no MLflow: it never imports sweep, jobs, plots or the CLI; the sweep
 service may use its pure functions, e.g. the avalanche selection), MLflow

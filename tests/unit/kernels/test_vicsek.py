@@ -1,9 +1,9 @@
 """One Vicsek step of every variant against a direct NumPy O(N^2) oracle fed the same noise.
 
-The oracle follows DESIGN.md "The model" literally (angles, arctan2, minimum
+The oracle follows docs/concepts/model.md ("One step") literally (angles, arctan2, minimum
 image by rounding, every pair tested), sharing nothing with the kernel but the
 random numbers (drawn through the public ``uniforms``/``perturbation_delta``
-functions, themselves checked in ``test_kernels_rng.py``).
+functions, themselves checked in ``tests/unit/kernels/test_rng.py``).
 """
 
 from __future__ import annotations
