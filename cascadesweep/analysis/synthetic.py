@@ -34,7 +34,7 @@ cascade with ``log2 L`` levels, ``sigma(q) = log2((a**q + b**q) / 2)``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -166,14 +166,34 @@ def _check_grid(L_values: Sequence[float], n_runs: int, n_per_run: int) -> np.nd
     return Ls
 
 
-def _assemble(
-    parts: list[tuple[np.ndarray, np.ndarray]], Ls: np.ndarray, n_runs: int, n_per_run: int
-) -> tuple[np.ndarray, ...]:
+#: One size's draw: ``(rng, L, n) -> (size, duration)``, ``n`` avalanches at that size.
+_Draw = Callable[[np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
+
+
+def _sample_per_size(
+    grid: tuple[Sequence[float], int, int],
+    problems: list[str],
+    seed: int | None,
+    draw: _Draw,
+    truth: dict[str, float],
+) -> SyntheticSample:
+    """The families' scaffolding: check, draw ``n_runs * n_per_run`` avalanches per size, label.
+
+    ``grid`` is ``(L_values, n_runs, n_per_run)``; the grid is checked first, then the
+    family's own ``problems`` (all of them in one error). One generator from ``seed`` serves
+    the sizes in order, so a family's numbers depend only on its arguments.
+    """
+    L_values, n_runs, n_per_run = grid
+    Ls = _check_grid(L_values, n_runs, n_per_run)
+    if problems:
+        raise InputError("; ".join(problems))
+    rng = np.random.default_rng(seed)
+    parts = [draw(rng, float(L), n_runs * n_per_run) for L in Ls]
     size = np.concatenate([p[0] for p in parts]).astype(np.int64)
     duration = np.concatenate([p[1] for p in parts]).astype(np.int64)
     L = np.repeat(Ls, n_runs * n_per_run)
     run = np.repeat(np.arange(Ls.size * n_runs, dtype=np.int64), n_per_run)
-    return size, duration, L, run
+    return SyntheticSample(size, duration, L, run, truth)
 
 
 def _power_law_cont(
@@ -230,7 +250,6 @@ def truncated_power_law(
         with ``E`` standard exponential, so the ccdf is
         ``x**(1 - tau_s) exp(-(x / s_c)**beta)``).
     """
-    Ls = _check_grid(L_values, n_runs, n_per_run)
     problems = []
     if not tau_s > 1.0:
         problems.append(f"tau_s must be > 1, got {tau_s}")
@@ -244,24 +263,19 @@ def truncated_power_law(
         problems.append(f"rounding must be 'floor' or 'rint', got {rounding!r}")
     if not cutoff_shape > 0:
         problems.append(f"cutoff_shape must be > 0, got {cutoff_shape}")
-    if problems:
-        raise InputError("; ".join(problems))
-    rng = np.random.default_rng(seed)
-    parts = []
-    for L in Ls:
-        s_cont = _power_law_cont(rng, n_runs * n_per_run, tau_s, amplitude * L**D, cutoff_shape)
+
+    def draw(rng: np.random.Generator, L: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        s_cont = _power_law_cont(rng, n, tau_s, amplitude * L**D, cutoff_shape)
         size = np.floor(s_cont) if rounding == "floor" else np.maximum(1.0, np.rint(s_cont))
         if z is None:
-            dur = np.ones_like(size)
-        else:
-            factor = np.exp(duration_noise * rng.standard_normal(s_cont.size))
-            dur = np.clip(np.rint(s_cont ** (z / D) * factor), 1, size)
-        parts.append((size, dur))
-    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+            return size, np.ones_like(size)
+        factor = np.exp(duration_noise * rng.standard_normal(s_cont.size))
+        return size, np.clip(np.rint(s_cont ** (z / D) * factor), 1, size)
+
     truth = {"tau_s": tau_s, "D": D}
     if z is not None:
         truth.update(z=z, m=D / z, tau_t=1.0 + (D / z) * (tau_s - 1.0))
-    return SyntheticSample(size, duration, L, run, truth)
+    return _sample_per_size((L_values, n_runs, n_per_run), problems, seed, draw, truth)
 
 
 def branching_process(
@@ -277,16 +291,12 @@ def branching_process(
     Returns total progeny as ``size`` and the number of generations as
     ``duration``. The mean-field exponents are in ``truth``.
     """
-    Ls = _check_grid(L_values, n_runs, n_per_run)
-    if not D > 0 or not c > 0:
-        raise InputError(f"D and c must be > 0, got D={D}, c={c}")
-    rng = np.random.default_rng(seed)
-    parts = []
-    for L in Ls:
+    problems = [] if D > 0 and c > 0 else [f"D and c must be > 0, got D={D}, c={c}"]
+
+    def draw(rng: np.random.Generator, L: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         p = 1.0 - c * L ** (-D / 2.0)
         if not 0 < p < 1:
             raise InputError(f"offspring mean 1 - c L^(-D/2) = {p} outside (0, 1) at L={L}")
-        n = n_runs * n_per_run
         size = np.ones(n, np.int64)
         dur = np.ones(n, np.int64)
         active = np.arange(n)
@@ -297,10 +307,10 @@ def branching_process(
             active, current = active[alive], nxt[alive]
             size[active] += current
             dur[active] += 1
-        parts.append((size, dur))
-    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
+        return size, dur
+
     truth = {"tau_s": 1.5, "tau_t": 2.0, "m": 2.0, "D": D, "z": D / 2.0}
-    return SyntheticSample(size, duration, L, run, truth)
+    return _sample_per_size((L_values, n_runs, n_per_run), problems, seed, draw, truth)
 
 
 def exponential_null(
@@ -316,18 +326,13 @@ def exponential_null(
     The null model of the paper: uncorrelated turns give exponentially
     distributed avalanches, whose scale may still grow with the system.
     """
-    Ls = _check_grid(L_values, n_runs, n_per_run)
-    if not scale > 0:
-        raise InputError(f"scale must be > 0, got {scale}")
-    rng = np.random.default_rng(seed)
-    parts = []
-    for L in Ls:
-        mean = scale * L**D
-        size = rng.geometric(1.0 / (1.0 + mean), n_runs * n_per_run).astype(np.float64)
-        dur = np.clip(np.ceil(size / 3.0), 1, size)
-        parts.append((size, dur))
-    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
-    return SyntheticSample(size, duration, L, run, {"D": D})
+    problems = [] if scale > 0 else [f"scale must be > 0, got {scale}"]
+
+    def draw(rng: np.random.Generator, L: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        size = rng.geometric(1.0 / (1.0 + scale * L**D), n).astype(np.float64)
+        return size, np.clip(np.ceil(size / 3.0), 1, size)
+
+    return _sample_per_size((L_values, n_runs, n_per_run), problems, seed, draw, {"D": D})
 
 
 def multiscaling_cascade(
@@ -346,20 +351,16 @@ def multiscaling_cascade(
     convex ``sigma(q) = log2((a**q + b**q) / 2)``: no single ``D`` describes
     the moments. Durations are 1.
     """
-    Ls = _check_grid(L_values, n_runs, n_per_run)
-    if not 0 < a < b:
-        raise InputError(f"need 0 < a < b, got a={a}, b={b}")
-    rng = np.random.default_rng(seed)
-    parts = []
-    for L in Ls:
-        n = n_runs * n_per_run
+    problems = [] if 0 < a < b else [f"need 0 < a < b, got a={a}, b={b}"]
+
+    def draw(rng: np.random.Generator, L: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         levels = max(1, round(float(np.log2(L))))
         n_b = rng.binomial(levels, 0.5, n)
         weight = a ** (levels - n_b) * b**n_b
         s = np.maximum(1.0, np.rint(weight * rng.standard_exponential(n)))
-        parts.append((s, np.ones_like(s)))
-    size, duration, L, run = _assemble(parts, Ls, n_runs, n_per_run)
-    return SyntheticSample(size, duration, L, run, {"a": a, "b": b})
+        return s, np.ones_like(s)
+
+    return _sample_per_size((L_values, n_runs, n_per_run), problems, seed, draw, {"a": a, "b": b})
 
 
 def to_catalogues(
