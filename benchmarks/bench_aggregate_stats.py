@@ -48,6 +48,7 @@ import time
 from pathlib import Path
 
 import yaml
+from _common import cpu_model, parser
 
 L_VALUES = [16, 32, 64, 128]
 ETA, FACTOR = 0.2, 2.5
@@ -125,17 +126,6 @@ def _measure(mode: str, config: Path, address: str, args: argparse.Namespace) ->
     return dict(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
-def _cpu_model() -> str:
-    try:
-        text = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown (lscpu failed)"
-    fields = dict(
-        (k.strip(), v.strip()) for k, _, v in (line.partition(":") for line in text.splitlines())
-    )
-    return f"{fields.get('Model name', '?')}, {fields.get('CPU(s)', '?')} CPUs"
-
-
 def _same_tables(a: list[dict], b: list[dict]) -> bool:
     for ra, rb in zip(a, b, strict=True):
         for k in set(ra) | set(rb):
@@ -146,17 +136,17 @@ def _same_tables(a: list[dict], b: list[dict]) -> bool:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--avalanches", type=float, default=1e8)
-    ap.add_argument("--runs", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--n-boot", type=int, default=200)
-    ap.add_argument("--collapse-boot", type=int, default=50)
+    ap = parser(
+        __doc__,
+        ("child", "config", "address"),
+        avalanches=1e8,
+        runs=1000,
+        repeats=3,
+        n_boot=200,
+        collapse_boot=50,
+    )
     ap.add_argument("--store", type=Path, default=None, help="Keep (or reuse) the store here.")
     ap.add_argument("--skip-catalogue", action="store_true", help="Only the statistics path.")
-    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--config", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--address", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         _child(args)
@@ -172,7 +162,7 @@ def main() -> None:
     folder.mkdir(parents=True, exist_ok=True)
     store_dir = folder / "bench.zarr"
     config = _sweep_file(folder, store_dir, n_runs)
-    print(f"CPU: {_cpu_model()}; load average {os.getloadavg()[0]:.1f}")
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.1f}")
     print(f"store: {store_dir}: {n_runs} runs x {per_run} avalanches = {per_run * n_runs:.3g}")
     cluster = local_cluster(2)
     client = Client(cluster)

@@ -24,13 +24,12 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import statistics
 import time
 
 import numpy as np
 import pandas as pd
 import xarray as xr
+from _common import median_time, parser
 from scipy.interpolate import make_interp_spline
 
 from cascadesweep.analysis.collapse import (
@@ -45,15 +44,6 @@ from cascadesweep.analysis.selection import choose_window, select
 from cascadesweep.analysis.synthetic import truncated_power_law, with_perturbations
 
 L_VALUES = [16, 32, 64, 128, 256, 512]
-
-
-def _median_time(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def _naive_bootstrap_replicate(size, L, run, rng) -> np.ndarray:
@@ -115,12 +105,9 @@ def _pandas_selection(ds: xr.Dataset, first: bool) -> int:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--avalanches", type=int, default=10_000_000)
-    ap.add_argument("--runs-per-size", type=int, default=50)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--collapse-boot", type=int, default=100)
-    args = ap.parse_args()
+    args = parser(
+        __doc__, avalanches=10_000_000, runs_per_size=50, repeats=3, collapse_boot=100
+    ).parse_args()
 
     per_run = args.avalanches // (len(L_VALUES) * args.runs_per_size)
     t0 = time.perf_counter()
@@ -149,8 +136,8 @@ def main() -> None:
         f"background (built in {time.perf_counter() - t0:.1f} s)"
     )
     for kind in ("induced", "first"):
-        t_sel, out = _median_time(lambda kind=kind: select(ds, kind), args.repeats)
-        t_pd, n_pd = _median_time(
+        t_sel, out = median_time(lambda kind=kind: select(ds, kind), args.repeats)
+        t_pd, n_pd = median_time(
             lambda kind=kind: _pandas_selection(ds, kind == "first"), max(1, args.repeats - 2)
         )
         same = n_pd == out.sizes["avalanche"]
@@ -160,7 +147,7 @@ def main() -> None:
         )
 
     # -- moment analysis, 200 bootstrap resamples -------------------------------------------
-    t_mom, res = _median_time(
+    t_mom, res = median_time(
         lambda: fit_moment_scaling(smp.size, smp.L, smp.run, n_boot=200), args.repeats
     )
     rng = np.random.default_rng(0)
@@ -191,7 +178,7 @@ def main() -> None:
     Ls = np.unique(exact.L)
     curves = [exact.size[exact.L == x] for x in Ls]
     runs = [exact.run[exact.L == x] for x in Ls]
-    t_col, col = _median_time(
+    t_col, col = median_time(
         lambda: collapse_ccdfs(curves, Ls, runs, n_boot=args.collapse_boot, seed=1),
         max(1, args.repeats - 1),
     )

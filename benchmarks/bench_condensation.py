@@ -16,33 +16,17 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import platform
 import time
 
 import numpy as np
+from _common import cpu_model, parser
 from scipy.spatial import cKDTree
 
 from cascadesweep.model import Simulation, make_params
 
 
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--L", type=int, default=32)
-    ap.add_argument("--eta", type=float, default=0.2)
-    ap.add_argument("--steps", type=int, default=200_000)
-    ap.add_argument("--stretches", type=int, default=10)
-    args = ap.parse_args()
+    args = parser(__doc__, L=32, eta=0.2, steps=200_000, stretches=10).parse_args()
     p = make_params(
         L=args.L, eta=args.eta, steps=args.steps, warmup=5000, threshold_factors=(2.5, 2.8)
     )
@@ -51,7 +35,7 @@ def main() -> None:
     sim.advance(4999)
     n = p.n_particles
     chunk = args.steps // args.stretches
-    print(f"{_cpu()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, one thread")
+    print(f"{cpu_model()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, one thread")
     print("| steps | M updates / CPU s | neighbours within R | rate / first stretch |")
     print("|---|---|---|---|")
     first = None

@@ -17,29 +17,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import time
 import warnings
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np
+from _common import cpu_model
 
 from cascadesweep.model import Simulation, make_params
 from cascadesweep.recording import TrajectoryRecording, record_trajectories
 
 WARMUP = 200
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown CPU"
-    return next(
-        (ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name:")),
-        "unknown CPU",
-    )
 
 
 def _cpu(fn) -> float:

@@ -29,7 +29,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import resource
@@ -42,6 +41,7 @@ import time
 from pathlib import Path
 
 import yaml
+from _common import cpu_model, parser
 
 L_VALUES = [16, 32, 64, 128]
 ETA, FACTOR, PERIOD = 0.2, 2.5, 100
@@ -116,26 +116,9 @@ def _measure(mode: str, config: Path, out: Path) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _cpu_model() -> str:
-    try:
-        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--avalanches", type=float, default=1e6)
-    ap.add_argument("--factor", type=int, default=4)
-    ap.add_argument("--runs", type=int, default=80)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--config", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--out", default=None, help=argparse.SUPPRESS)
-    args = ap.parse_args()
+    hidden = ("child", "config", "out")
+    args = parser(__doc__, hidden, avalanches=1e6, factor=4, runs=80, repeats=3).parse_args()
     if args.child:
         _child(args.child, args.config, args.out)
         return
@@ -156,7 +139,7 @@ def main() -> None:
                 for mode in modes:
                     m = _measure(mode, configs[name], tmp / name / "report")
                     found.setdefault((name, mode), []).append(m)
-        print(f"CPU: {_cpu_model()}; {args.runs} runs; medians of {args.repeats}")
+        print(f"CPU: {cpu_model()}; {args.runs} runs; medians of {args.repeats}")
         print(f"{'store':>6} {'job':>12} {'avalanches':>11} {'wall s':>8} {'peak MiB':>9} "
               f"{'growth MiB':>11}")  # fmt: skip
         med: dict[tuple[str, str], dict[str, float]] = {}

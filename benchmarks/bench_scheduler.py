@@ -40,11 +40,9 @@ timings are only comparable on an otherwise idle machine.
 
 from __future__ import annotations
 
-import argparse
 import gc
 import json
 import os
-import platform
 import shutil
 import statistics
 import tempfile
@@ -55,18 +53,9 @@ from pathlib import Path
 from typing import Any
 
 import psutil
+from _common import cpu_model, parser
 
 MiB = 2**20
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 class PeakRSS:
@@ -286,11 +275,7 @@ def bench_store(n_runs: int, repeats: int) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--tasks", type=int, default=10_000)
-    ap.add_argument("--plan-runs", type=int, default=5_000)
-    ap.add_argument("--store-runs", type=int, default=5_000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap = parser(__doc__, tasks=10_000, plan_runs=5_000, store_runs=5_000, repeats=3)
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args()
 

@@ -26,7 +26,6 @@ and after.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -37,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from _common import parser
 
 
 def _calibrate(L: int, eta: float) -> float:
@@ -82,12 +82,7 @@ def _sweep_file(directory: Path, name: str, workers: int, args: Any, perturbatio
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--task-seconds", type=float, default=10.0)
-    ap.add_argument("--tasks", type=int, default=4)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--L", type=int, default=32)
-    ap.add_argument("--eta", type=float, default=0.2)
+    ap = parser(__doc__, task_seconds=10.0, tasks=4, repeats=3, L=32, eta=0.2)
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args()
 

@@ -13,15 +13,14 @@ ratio. Run: ``.venv/bin/python benchmarks/bench_tracks.py [--repeats 3]``.
 
 from __future__ import annotations
 
-import argparse
 import shutil
-import statistics
 import tempfile
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+from _common import median_time, parser
 
 from cascadesweep.analysis.tracks import (
     TrackSettings,
@@ -61,23 +60,10 @@ def numpy_baseline(phi: np.ndarray, thresholds: np.ndarray) -> int:
     return n
 
 
-def median_time(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=36_000)
-    ap.add_argument("--individuals", type=int, default=40)
-    ap.add_argument("--thresholds", type=int, default=30)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--n-boot", type=int, default=20)
-    args = ap.parse_args()
+    args = parser(
+        __doc__, frames=36_000, individuals=40, thresholds=30, repeats=3, n_boot=20
+    ).parse_args()
     warnings.simplefilter("ignore")
     pos = school(args.frames, args.individuals)
     ds = make_trajectories(pos, fps=20)

@@ -42,8 +42,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -59,6 +57,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import pandas as pd
 import xarray as xr
+from _common import cpu_model
 
 VARIANTS = ("perturbed_leader", "switching_leader", "fixed_leader", "standard")
 SIZES = (4, 10, 20)  # L: N = 16, 100, 400
@@ -362,17 +361,6 @@ def roc_figure(df: pd.DataFrame, path: Path) -> None:
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
