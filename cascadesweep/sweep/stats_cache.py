@@ -38,7 +38,7 @@ import re
 import shutil
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import fsspec
 
@@ -109,14 +109,14 @@ class StatsCache:
         definition: AvalancheDefinition | None = None,
     ) -> RunStats | None:
         """The cached statistics, or None when absent, unreadable or not of this identity."""
+        cell = _Entry(key, rule, selection, window, definition)
         try:
-            doc = json.loads(self._read(self.path(key, rule, selection, window, definition)))
+            doc = json.loads(self._read(self.path(*cell)))
             entry = doc["attributes"][STATS_ATTR]
             ident = entry["identity"]
         except (OSError, ValueError, KeyError, TypeError):
             return None
-        want = _identity(key, rule, selection, window, content, definition)
-        if ident != want or entry.get("sha256") != entry_digest(entry):
+        if ident != _identity(cell, content) or entry.get("sha256") != entry_digest(entry):
             return None
         try:
             stats = RunStats.from_dict(entry["stats"])
@@ -132,11 +132,11 @@ class StatsCache:
         """Write (or replace) the entry of ``stats``; returns its path."""
         key = stats.key
         d = AvalancheDefinition(stats.min_active, stats.merge_gap)
-        ident = _identity(key, stats.rule, stats.selection, stats.window, content, d)
-        entry: dict[str, Any] = {"identity": ident, "stats": stats.to_dict()}
+        cell = _Entry(key, stats.rule, stats.selection, stats.window, d)
+        entry: dict[str, Any] = {"identity": _identity(cell, content), "stats": stats.to_dict()}
         entry["sha256"] = entry_digest(entry)
         doc = {**_GROUP, "attributes": {STATS_ATTR: entry}}
-        target = self.path(key, stats.rule, stats.selection, stats.window, d)
+        target = self.path(*cell)
         for parts in ((), (key,)):  # the groups above the entry
             meta = self._path(*parts, "zarr.json")
             if not self._exists(meta):
@@ -227,21 +227,25 @@ def _kg(definition: AvalancheDefinition | None) -> tuple[int, int]:
     return d.min_active, d.merge_gap
 
 
-def _identity(
-    key: str,
-    rule: str,
-    selection: str,
-    window: int | None,
-    content: str | None,
-    definition: AvalancheDefinition | None = None,
-) -> dict[str, Any]:
-    extra = {} if definition is None or definition.is_default else definition.as_dict()
+class _Entry(NamedTuple):
+    """What names an entry: the arguments of :meth:`StatsCache.path`, in its order."""
+
+    key: str
+    rule: str
+    selection: str
+    window: int | None
+    definition: AvalancheDefinition | None
+
+
+def _identity(cell: _Entry, content: str | None) -> dict[str, Any]:
+    d = cell.definition
+    extra = {} if d is None or d.is_default else d.as_dict()
     return extra | {
-        "key": key,
+        "key": cell.key,
         "version": STATS_VERSION,
-        "selection": selection,
-        "window": window,
-        "rule": rule,
+        "selection": cell.selection,
+        "window": cell.window,
+        "rule": cell.rule,
         "content_sha256": content,
         "layout": _LAYOUT,
     }
