@@ -61,30 +61,13 @@ __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"
 
 #: Table I of the paper: (eta, rule) -> exponent -> (value, error).
 PAPER_TABLE_I: dict[tuple[float, str], dict[str, tuple[float, float]]] = {
-    (0.2, "c2.5"): {
-        "tau_s": (1.73, 0.05),
-        "D": (2.01, 0.02),
-        "tau_t": (4.03, 0.05),
-        "z": (0.39, 0.05),
-    },
-    (0.3, "c2.5"): {
-        "tau_s": (1.69, 0.05),
-        "D": (2.01, 0.02),
-        "tau_t": (3.49, 0.05),
-        "z": (0.42, 0.05),
-    },
-    (0.2, "c2.8"): {
-        "tau_s": (0.99, 0.05),
-        "D": (2.06, 0.02),
-        "tau_t": (0.26, 0.04),
-        "z": (0.50, 0.05),
-    },
-    (0.3, "c2.8"): {
-        "tau_s": (1.04, 0.05),
-        "D": (2.03, 0.02),
-        "tau_t": (0.57, 0.05),
-        "z": (0.52, 0.05),
-    },
+    cell: dict(zip(("tau_s", "D", "tau_t", "z"), row, strict=True))
+    for cell, row in {  # tau_s, D, tau_t, z: (value, error) each
+        (0.2, "c2.5"): ((1.73, 0.05), (2.01, 0.02), (4.03, 0.05), (0.39, 0.05)),
+        (0.3, "c2.5"): ((1.69, 0.05), (2.01, 0.02), (3.49, 0.05), (0.42, 0.05)),
+        (0.2, "c2.8"): ((0.99, 0.05), (2.06, 0.02), (0.26, 0.04), (0.50, 0.05)),
+        (0.3, "c2.8"): ((1.04, 0.05), (2.03, 0.02), (0.57, 0.05), (0.52, 0.05)),
+    }.items()
 }
 #: Fig. 4a: phi_c(eta) ~= 2.4 pi eta.
 PAPER_PHI_C_FACTOR = 2.4
@@ -102,13 +85,23 @@ class ReportResult:
     markdown: str = ""
 
 
-def _save(fig: Any, out: Path, name: str, result: ReportResult) -> str:
+def _save(
+    fig: Any, out: Path, name: str, result: ReportResult, numbers: tuple[str, Any] | None = None
+) -> str:
+    """Write a figure as PNG and PDF (and its section's ``numbers``: (name, value)); its link."""
+    if numbers is not None:
+        result.numbers[numbers[0]] = numbers[1]
     for ext in ("png", "pdf"):
         path = out / f"{name}.{ext}"
         with atomic_path(path) as tmp:
             fig.savefig(tmp, dpi=130)
         result.figures.append(path)
     return f"{name}.png"
+
+
+def _figure_section(heading: str, alt: str, name: str) -> list[str]:
+    """A section's first lines: its heading and its figure (``name``: the link of :func:`_save`)."""
+    return [f"## {heading}", "", f"![{alt}]({name})", ""]
 
 
 def _fmt(value: float, err: float | None = None, digits: int = 2) -> str:
@@ -204,13 +197,11 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
         curves.append(TurningCurves(f"η={eta:g}", x, dp, df, row["phi_c"]))
     fig, ax = plot_turning_angles(curves)
     panel_label(ax, "a")
-    name = _save(fig, out, "fig4a_turning_angles", res)
-    res.numbers["turning_cutoff"] = rows
+    name = _save(fig, out, "fig4a_turning_angles", res, numbers=("turning_cutoff", rows))
     lines += [
-        "## Turning-angle distributions and the cut-off φ_c(η) (Fig. 4a)",
-        "",
-        f"![Fig. 4a]({name})",
-        "",
+        *_figure_section(
+            "Turning-angle distributions and the cut-off φ_c(η) (Fig. 4a)", "Fig. 4a", name
+        ),
         "φ_c is the smallest angle from which the perturbed leader's tail P(φ' > φ) stays at",
         "least twice the fixed leader's. First error: bootstrap over runs (the bin width is a",
         "floor); second: half the change when the factor 2 becomes 1.33 or 3 (how much φ_c",
@@ -297,11 +288,9 @@ def _distributions_section(
             panel_label(ax_s, "c")
             panel_label(ax_t, "d")
             name = _save(fig, out, f"fig4cd_ccdf_{variant}_{lab}", res)
+            heading = f"P_c(s), P_c(t) across η, {variant}, φ_th rule {lab} (Fig. 4c-d)"
             lines += [
-                f"## P_c(s), P_c(t) across η, {variant}, φ_th rule {lab} (Fig. 4c-d)",
-                "",
-                f"![Fig. 4c-d]({name})",
-                "",
+                *_figure_section(heading, "Fig. 4c-d", name),
             ]
 
 
@@ -437,13 +426,10 @@ def _order_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list[s
     from cascadesweep.plots.model import plot_order_parameter
 
     fig, _ = plot_order_parameter(curves)
-    name = _save(fig, out, "sf2_order_parameter", res)
-    res.numbers["order_parameter"] = [r for pts in curves.values() for r in pts]
+    points = [r for pts in curves.values() for r in pts]
+    name = _save(fig, out, "sf2_order_parameter", res, numbers=("order_parameter", points))
     lines += [
-        "## Order parameter against η (SF2)",
-        "",
-        f"![SF2]({name})",
-        "",
+        *_figure_section("Order parameter against η (SF2)", "SF2", name),
         "| variant | L | "
         + " | ".join(f"η={p['eta']:g}" for p in next(iter(curves.values())))
         + " |",
@@ -489,8 +475,7 @@ def _standard_section(
     fig, (ax_s, ax_t) = plot_ccdf_groups(groups, scale="semilogy", legend_fontsize=6)
     panel_label(ax_s, "a")
     panel_label(ax_t, "b")
-    name = _save(fig, out, "sf4_standard_avalanches", res)
-    res.numbers["standard_avalanches"] = rows
+    name = _save(fig, out, "sf4_standard_avalanches", res, numbers=("standard_avalanches", rows))
     lines += [
         "## Avalanches in the standard Vicsek model (SF4)",
         "",
