@@ -11,7 +11,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import xarray as xr
@@ -95,6 +95,29 @@ def _sincos(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _sin(a: np.ndarray) -> np.ndarray:
     return _sincos(a)[0]
+
+
+class _StateView:
+    """A read-only view of one array of a state group: ``sim.x`` is ``sim.particles.x``."""
+
+    def __init__(self, group: str, doc: str) -> None:
+        self.group, self.__doc__ = group, doc
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, obj: None, objtype: type | None = None) -> _StateView: ...
+    @overload
+    def __get__(self, obj: object, objtype: type | None = None) -> np.ndarray: ...
+    def __get__(self, obj: object, objtype: type | None = None) -> np.ndarray | _StateView:
+        if obj is None:
+            return self
+        return getattr(getattr(obj, self.group), self.name)
+
+    def __set__(self, obj: object, value: object) -> None:
+        raise AttributeError(f"{self.name} is a view of the state's {self.group}: read-only")
 
 
 class SimulationStateError(InputError):
@@ -229,45 +252,22 @@ class Simulation:
         self._kernel_args: tuple[tuple[Any, ...], ...] = tuple(tuple(g) for g in groups)
 
     # -- views of the state ----------------------------------------------------------------
-    @property
-    def x(self) -> np.ndarray:
-        """Positions (x) in storage (cell) order; ``ids`` maps slots to particle ids."""
-        return self.particles.x
-
-    @property
-    def y(self) -> np.ndarray:
-        """Positions (y) in storage (cell) order."""
-        return self.particles.y
-
-    @property
-    def c(self) -> np.ndarray:
-        """``cos theta`` in storage order."""
-        return self.particles.c
-
-    @property
-    def s(self) -> np.ndarray:
-        """``sin theta`` in storage order."""
-        return self.particles.s
-
-    @property
-    def ids(self) -> np.ndarray:
-        """Particle id of each storage slot."""
-        return self.particles.ids
+    x = _StateView(
+        "particles", "Positions (x) in storage (cell) order; ``ids`` maps slots to particle ids."
+    )
+    y = _StateView("particles", "Positions (y) in storage (cell) order.")
+    c = _StateView("particles", "``cos theta`` in storage order.")
+    s = _StateView("particles", "``sin theta`` in storage order.")
+    ids = _StateView("particles", "Particle id of each storage slot.")
+    counts = _StateView("reductions", "Active followers of the last step, per threshold.")
+    hist = _StateView(
+        "reductions", "Turning-angle histogram of the followers over the recorded frames so far."
+    )
 
     @property
     def leader_id(self) -> int:
         """Id of the current leader, -1 without one."""
         return int(self.counters.leader_id[0])
-
-    @property
-    def counts(self) -> np.ndarray:
-        """Active followers of the last step, per threshold."""
-        return self.reductions.counts
-
-    @property
-    def hist(self) -> np.ndarray:
-        """Turning-angle histogram of the followers over the recorded frames so far."""
-        return self.reductions.hist
 
     # -- set-up helpers -------------------------------------------------------------------
     def _set_leader(self, leader_id: int) -> None:
