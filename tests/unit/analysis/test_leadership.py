@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import poisson_binomial_oracle
 from scipy.stats import binom
-from tracks_helpers import independent_turners, planted_leader_turns
+from tracks_helpers import (
+    independent_turners,
+    planted_leader_turns,
+    tracks_seeded_rng,  # noqa: F401 (rng: the tracked-data seed)
+)
 
 from cascadesweep.analysis.leadership import (
     analyse_leadership,
@@ -17,30 +22,16 @@ from cascadesweep.analysis.leadership import (
 from cascadesweep.analysis.tracks import detect_track_avalanches
 
 
-@pytest.fixture
-def rng(tracks_rng: np.random.Generator) -> np.random.Generator:
-    """This module draws from the tracked-data seed (``tracks_rng``, tests/conftest.py)."""
-    return tracks_rng
-
-
-def _pb_oracle(p: list[float]) -> np.ndarray:
-    """Slow dynamic programme: add one Bernoulli trial at a time."""
-    pmf = [1.0]
-    for pi in p:
-        nxt = [0.0] * (len(pmf) + 1)
-        for k, v in enumerate(pmf):
-            nxt[k] += v * (1 - pi)
-            nxt[k + 1] += v * pi
-        pmf = nxt
-    return np.array(pmf)
-
-
 def test_poisson_binomial_against_oracle(rng: np.random.Generator, monkeypatch):
     for n in (1, 7, 60, 300):
         p = rng.uniform(0, 1, n)
-        np.testing.assert_allclose(poisson_binomial_pmf(p), _pb_oracle(list(p)), atol=1e-12)
+        np.testing.assert_allclose(
+            poisson_binomial_pmf(p), poisson_binomial_oracle(list(p)), atol=1e-12
+        )
     p = np.repeat(rng.uniform(0, 1, 5), 40)  # repeated probabilities take the grouped path
-    np.testing.assert_allclose(poisson_binomial_pmf(p), _pb_oracle(list(p)), atol=1e-12)
+    np.testing.assert_allclose(
+        poisson_binomial_pmf(p), poisson_binomial_oracle(list(p)), atol=1e-12
+    )
     np.testing.assert_allclose(
         poisson_binomial_pmf(np.full(50, 0.3)), binom.pmf(np.arange(51), 50, 0.3), atol=1e-14
     )
@@ -50,7 +41,9 @@ def test_poisson_binomial_against_oracle(rng: np.random.Generator, monkeypatch):
     monkeypatch.setattr(leadership, "_DP_LIMIT", 50)
     big, counts = rng.uniform(0, 1, 12), rng.integers(10, 40, 12)
     fft = poisson_binomial_pmf(big, counts)
-    np.testing.assert_allclose(fft, _pb_oracle(list(np.repeat(big, counts))), atol=1e-12)
+    np.testing.assert_allclose(
+        fft, poisson_binomial_oracle(list(np.repeat(big, counts))), atol=1e-12
+    )
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         poisson_binomial_pmf(np.array([0.5, 1.5]))
 

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tracks_helpers import independent_turners
+from tracks_helpers import (
+    independent_turners,
+    tracks_seeded_rng,  # noqa: F401 (rng: the tracked-data seed)
+)
 
 from cascadesweep.analysis.nullmodel import (
     analytic_null_model,
@@ -17,12 +20,6 @@ from cascadesweep.analysis.nullmodel import (
     turn_probabilities,
 )
 from cascadesweep.analysis.tracks import detect_track_avalanches
-
-
-@pytest.fixture
-def rng(tracks_rng: np.random.Generator) -> np.random.Generator:
-    """This module draws from the tracked-data seed (``tracks_rng``, tests/conftest.py)."""
-    return tracks_rng
 
 
 def test_randomise_keeps_each_individuals_values_and_gaps(rng: np.random.Generator):

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import xarray as xr
-from tracks_helpers import planted_leader_group, walk_from_turns
+from tracks_helpers import (
+    planted_leader_group,
+    tracks_seeded_rng,  # noqa: F401 (rng: the tracked-data seed)
+    walk_from_turns,
+)
 
 from cascadesweep.analysis.tracks import (
     TrackSettings,
@@ -18,13 +22,6 @@ from cascadesweep.analysis.trajectories import TrajectoryWarning
 from cascadesweep.catalogue import validate_catalogue
 from cascadesweep.errors import InputError
 from cascadesweep.io import make_trajectories
-
-
-@pytest.fixture
-def rng(tracks_rng: np.random.Generator) -> np.random.Generator:
-    """This module draws from the tracked-data seed (``tracks_rng``, tests/conftest.py)."""
-    return tracks_rng
-
 
 SMALL = TrackSettings(thresholds=(0.2, 0.3, 0.4), min_avalanches=20, trace_frames=50)
 

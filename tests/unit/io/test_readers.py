@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from tracks_helpers import tracks_seeded_rng  # noqa: F401 (rng: the tracked-data seed)
 
 from cascadesweep.io import (
     TrajectoryError,
@@ -15,12 +16,6 @@ from cascadesweep.io import (
     detect_format,
     load_trajectories,
 )
-
-
-@pytest.fixture
-def rng(tracks_rng: np.random.Generator) -> np.random.Generator:
-    """This module draws from the tracked-data seed (``tracks_rng``, tests/conftest.py)."""
-    return tracks_rng
 
 
 def _positions(rng: np.random.Generator, t: int = 50, n: int = 3) -> np.ndarray:

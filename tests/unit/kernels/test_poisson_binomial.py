@@ -6,21 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracles import poisson_binomial_oracle
 from scipy.stats import binom, poisson_binom  # poisson_binom: SciPy >= 1.15 (the test extra)
 
 from cascadesweep.kernels.poisson_binomial import poisson_binomial_dp
-
-
-def plain_pmf(p: list[float]) -> list[float]:
-    """Add one Bernoulli trial at a time, in plain Python."""
-    pmf = [1.0]
-    for pi in p:
-        nxt = [0.0] * (len(pmf) + 1)
-        for k, v in enumerate(pmf):
-            nxt[k] += v * (1 - pi)
-            nxt[k + 1] += v * pi
-        pmf = nxt
-    return pmf
 
 
 def _dp(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -38,7 +27,7 @@ def test_dp_matches_scipy_poisson_binom(trials):
     p = np.repeat(values, counts)
     want = poisson_binom.pmf(np.arange(p.size + 1), p)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(got, plain_pmf(p.tolist()), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(got, poisson_binomial_oracle(p.tolist()), rtol=0, atol=1e-14)
     assert got.sum() == pytest.approx(1.0, abs=1e-12)
 
 
