@@ -8,78 +8,27 @@ marker is missing: neither may enter the table.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 from pathlib import Path
 
 import pytest
-import yaml
+from synthetic_sweep import ETA, write_synthetic_sweep
 from typer.testing import CliRunner
 
 from cascadesweep.analysis.problems import ProblemCode
-from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law
 from cascadesweep.cli import app
 from cascadesweep.jobs.aggregate import ROLE_AGGREGATE, exponents_paths
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.store import COMPLETE, RunStore
-
-ETA = 0.2
-RULES = (2.5, 2.8)
+from cascadesweep.sweep.store import COMPLETE
 
 
 @pytest.fixture
 def sweep(tmp_path: Path) -> Path:
-    doc = {
-        "name": "aggtest",
-        "grid": {
-            "L": [8, 16, 32, 64],
-            "eta": [ETA, 0.3],  # eta 0.3 has no runs: its cells are reported empty
-            "thresholds": [{"factor": c} for c in RULES],
-            "seeds": 4,
-        },
-        "model": {"perturbations": 4, "warmup": 200, "trace_frames": 100, "sample_every": 50},
-        "store": "data/agg.zarr",
-    }
-    path = tmp_path / "agg.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    cfg = load_sweep(path)
-    store = RunStore(cfg.store)
-    # rule c2.5: tau_s = 1.5, D = 2; rule c2.8: tau_s = 1.25, D = 2 (same runs, two thresholds)
-    a = truncated_power_law(
-        [8, 16, 32, 64, 128],
-        tau_s=1.5,
-        D=2.0,
-        z=1.0,
-        n_runs=4,
-        n_per_run=3000,
-        seed=1,
-        rounding="rint",
-        duration_noise=0.2,
-    )
-    b = truncated_power_law(
-        [8, 16, 32, 64, 128],
-        tau_s=1.25,
-        D=2.0,
-        z=1.0,
-        n_runs=4,
-        n_per_run=3000,
-        seed=2,
-        rounding="rint",
-        duration_noise=0.2,
-    )
-    thresholds = [c * math.pi * ETA for c in RULES]
-    cats = to_catalogues(
-        [a, b],
-        eta=ETA,
-        thresholds=thresholds,
-        extra_attrs={"threshold_factors": list(RULES)},
-        key_prefix="agg",
-        rules=[f"c{c:g}" for c in RULES],
-    )
-    for ds in cats:
-        store.write_run(ds.attrs["run_key"], ds)
+    # rule c2.5: tau_s = 1.5, D = 2; rule c2.8: tau_s = 1.25, D = 2 (same runs, two thresholds);
+    # eta 0.3 has no runs: its cells are reported empty
+    path = write_synthetic_sweep(tmp_path)
     # run agg-0 (L=8) loses its marker: incomplete, must be ignored; L=128 is off the grid
-    shutil.rmtree(Path(cfg.store) / COMPLETE / "agg-0")
+    shutil.rmtree(Path(load_sweep(path).store) / COMPLETE / "agg-0")
     return path
 
 

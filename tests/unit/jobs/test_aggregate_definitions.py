@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import pytest
 import yaml
+from synthetic_sweep import store_synthetic_runs
 from typer.testing import CliRunner
 
-from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law, with_perturbations
+from cascadesweep.analysis.synthetic import truncated_power_law, with_perturbations
 from cascadesweep.cli import app
 from cascadesweep.jobs.aggregate import ROLE_AGGREGATE, exponents_paths
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS
-from cascadesweep.sweep.store import RunStore
 from tests.fixtures.bad_input import invoke
 
 ETA, RULES, PERIOD = 0.2, (2.5,), 50
@@ -32,18 +31,14 @@ def sweep(tmp_path_factory) -> Path:
     }
     path = tmp / "d.yaml"
     path.write_text(yaml.safe_dump(doc))
-    store = RunStore(load_sweep(path).store)
     base = truncated_power_law(
         [8, 16, 32], tau_s=1.5, D=2.0, z=1.0, n_runs=3, n_per_run=1500, seed=4, rounding="rint",
     )  # fmt: skip
     # short delays: an avalanche's successors often start within 2 quiet frames
     smp = with_perturbations(base, period=PERIOD, delay_mean=1.0, background_per_frame=20.0, seed=5)
-    for ds in to_catalogues(
-        smp, eta=ETA, thresholds=[c * math.pi * ETA for c in RULES],
-        extra_attrs={"threshold_factors": list(RULES), "steps": PERIOD * 1500},
-        key_prefix="d", rules=[f"c{c:g}" for c in RULES],
-    ):  # fmt: skip
-        store.write_run(ds.attrs["run_key"], ds)
+    store_synthetic_runs(
+        path, [smp], key_prefix="d", rules=RULES, extra_attrs={"steps": PERIOD * 1500}
+    )
     return path
 
 

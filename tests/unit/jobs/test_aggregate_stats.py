@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from synthetic_sweep import store_synthetic_runs
 
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
-from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law, with_perturbations
+from cascadesweep.analysis.synthetic import truncated_power_law, with_perturbations
 from cascadesweep.jobs.aggregate import run_aggregate
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name
@@ -43,7 +44,6 @@ def sweep(tmp_path_factory) -> Path:
     }
     path = tmp / "s.yaml"
     path.write_text(yaml.safe_dump(doc))
-    store = RunStore(load_sweep(path).store)
     samples = [
         with_perturbations(
             truncated_power_law(
@@ -63,12 +63,9 @@ def sweep(tmp_path_factory) -> Path:
         )
         for tau, seed in ((1.5, 1), (1.3, 2))
     ]
-    for ds in to_catalogues(
-        samples, eta=ETA, thresholds=[c * math.pi * ETA for c in RULES],
-        extra_attrs={"threshold_factors": list(RULES), "steps": PERIOD * 4000},
-        key_prefix="st", rules=[f"c{c:g}" for c in RULES],
-    ):  # fmt: skip
-        store.write_run(ds.attrs["run_key"], ds)
+    store_synthetic_runs(
+        path, samples, key_prefix="st", rules=RULES, extra_attrs={"steps": PERIOD * 4000}
+    )
     return path
 
 
