@@ -5,30 +5,20 @@ warnings as one line, long lists cut short, the MLflow UI address."""
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import run_main
 from typer.testing import CliRunner
 
 import cascadesweep
-from cascadesweep.cli import app, main
+from cascadesweep.cli import app
 from cascadesweep.messages import format_warning_line, name_some
 from cascadesweep.sweep.ui import runs_url
 
 
-def _main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """Run the console-script entry point in process: exit code and stdout + stderr."""
-    monkeypatch.setattr(sys, "argv", ["cascadesweep", *args])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 1), out.out + out.err
-
-
 def test_version(monkeypatch, capsys):
-    code, out = _main(monkeypatch, capsys, "--version")
+    code, out = run_main(monkeypatch, capsys, "--version")
     assert code == 0 and out.strip() == f"cascadesweep {cascadesweep.__version__}"
 
 
@@ -44,7 +34,7 @@ def test_version(monkeypatch, capsys):
 )
 def test_bad_choice_exits_2_listing_the_choices(monkeypatch, capsys, tmp_path, args, choices):
     monkeypatch.chdir(tmp_path)
-    code, out = _main(monkeypatch, capsys, *args)
+    code, out = run_main(monkeypatch, capsys, *args)
     assert code == 2, out
     flat = " ".join(out.replace("│", " ").split())
     assert all(f"'{c}'" in flat for c in choices), flat
@@ -89,7 +79,7 @@ def test_every_out_refuses_an_existing_path_without_overwrite(monkeypatch, capsy
     out = tmp_path / "existing"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    code, text = _main(monkeypatch, capsys, *(a.replace("{out}", str(out)) for a in args))
+    code, text = run_main(monkeypatch, capsys, *(a.replace("{out}", str(out)) for a in args))
     assert code == 2 and "--overwrite" in text, text
     assert (out / "keep.txt").read_text() == "mine"
 

@@ -3,26 +3,16 @@ did-you-mean for unknown keys, options and file names; one error style; `status`
 
 from __future__ import annotations
 
-import sys
-
 import pytest
+from cli_helpers import run_main
 from sweep_helpers import write_sweep
 from typer.testing import CliRunner
 
-from cascadesweep.cli import app, main
+from cascadesweep.cli import app
 from cascadesweep.errors import InputError
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.overrides import apply_overrides, parse_override
 from cascadesweep.sweep.plan import plan_runs
-
-
-def _main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    monkeypatch.setattr(sys, "argv", ["cascadesweep", *args])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 1), out.out + out.err
 
 
 def test_values_are_read_as_yaml_and_merged_after_the_file(tmp_path):
@@ -82,7 +72,7 @@ def test_a_bad_override_exits_2_naming_it_before_anything_is_written(
     path = write_sweep(tmp_path)
     for command in ("validate", "status", "submit"):
         args = [command, str(path)] + [a for s in sets for a in ("--set", s)]
-        code, out = _main(monkeypatch, capsys, *args)
+        code, out = run_main(monkeypatch, capsys, *args)
         assert code == 2, (command, out)
         assert expected in out, (command, out)
         assert "Traceback" not in out and "╭" not in out
@@ -132,7 +122,7 @@ def test_unknown_key_far_from_any_suggests_nothing(tmp_path):
 
 def test_a_missing_sweep_file_suggests_its_neighbour(monkeypatch, capsys, tmp_path):
     write_sweep(tmp_path, name="quickstart")
-    code, out = _main(monkeypatch, capsys, "validate", str(tmp_path / "quickstart.yml"))
+    code, out = run_main(monkeypatch, capsys, "validate", str(tmp_path / "quickstart.yml"))
     assert code == 2 and "did you mean 'quickstart.yaml'?" in out, out
 
 
@@ -147,7 +137,7 @@ def test_a_missing_sweep_file_suggests_its_neighbour(monkeypatch, capsys, tmp_pa
 def test_usage_errors_in_the_one_error_style(monkeypatch, capsys, tmp_path, args, expected):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("COLUMNS", "200")
-    code, out = _main(monkeypatch, capsys, *args)
+    code, out = run_main(monkeypatch, capsys, *args)
     assert code == 2, out
     lines = out.splitlines()
     assert lines[0].startswith("error: ") and expected in lines[0], out
