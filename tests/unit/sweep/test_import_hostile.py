@@ -25,8 +25,10 @@ from hostile_zips import (
     read_members,
     reseal_run,
     rewrite,
+    run_files,
     seal,
     set_marker,
+    store_run,
     write_sweep,
     write_zip,
 )
@@ -315,10 +317,8 @@ def test_a_symlink_inside_the_store_cannot_redirect_a_delete_or_a_write(tmp_path
     (Path(store.url) / "runs" / key).symlink_to(victim, target_is_directory=True)
     with pytest.raises(StoreError, match="outside"):
         store.invalidate(key)
-    prefix = f"runs/{key}/"
-    files = {n[len(prefix) :]: d for n, d in members.items() if n.startswith(prefix)}
     with pytest.raises(StoreError, match="outside"):
-        store.put_run(key, files, marker_of(members, key))
+        store_run(store, members, key)
     with pytest.raises(StoreError, match="not a run key"):
         store.invalidate("../victim")
     with pytest.raises(StoreError, match="leaves its group"):
@@ -334,9 +334,8 @@ def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -
     members = read_members(base_export())
     forged_key = keys_of(members)[0]
     source = RunStore(tmp_path / "src.zarr")
-    prefix = f"runs/{forged_key}/"
-    files = {n[len(prefix) :]: d for n, d in members.items() if n.startswith(prefix)}
-    source.put_run(forged_key, files, marker_of(members, forged_key))
+    prefix, files = f"runs/{forged_key}/", run_files(members, forged_key)
+    store_run(source, members, forged_key)
     import zarr
 
     size = zarr.open_array(Path(source.url) / "runs" / forged_key / "size", mode="r+")

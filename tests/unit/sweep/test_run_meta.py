@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hostile_zips import base_export, keys_of, marker_of, read_members
+from hostile_zips import base_export, keys_of, marker_of, read_members, run_files, store_run
 
 from cascadesweep.sweep.run_meta import array_meta_problems, group_problems, marker_problems
 from cascadesweep.sweep.summary import summary_digest
@@ -84,8 +84,7 @@ def test_the_real_marker_is_valid_and_its_key_and_digest_are_checked() -> None:
 def test_the_real_group_is_valid() -> None:
     members = read_members(base_export())
     key = keys_of(members)[0]
-    prefix = f"runs/{key}/"
-    files = {n[len(prefix) :]: d for n, d in members.items() if n.startswith(prefix)}
+    files = run_files(members, key)
     assert group_problems(files) == []
     files["ghost/c/0"] = b"1"
     assert group_problems(files) == ["ghost: chunks without the array's zarr.json"]
@@ -98,9 +97,7 @@ def test_a_poisoned_marker_in_a_store_makes_its_run_invisible(tmp_path: Path) ->
     members = read_members(base_export())
     key = keys_of(members)[0]
     store = RunStore(tmp_path / "s.zarr")
-    prefix = f"runs/{key}/"
-    files = {n[len(prefix) :]: d for n, d in members.items() if n.startswith(prefix)}
-    store.put_run(key, files, marker_of(members, key))
+    store_run(store, members, key)
     assert store.complete_keys() == {key}
     path = Path(store.url) / "complete" / key / "zarr.json"
     meta = json.loads(path.read_text())
