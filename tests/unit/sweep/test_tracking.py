@@ -106,25 +106,9 @@ def test_reusable_functions_for_other_jobs(tracked):
     parent = get_sweep_run_id(client, cfg)
     assert parent == get_sweep_run_id(client, cfg, create=False)
     exp_id = client.get_run(parent).info.experiment_id
-    a = upsert_child_run(
-        client,
-        exp_id,
-        parent,
-        role="aggregate",
-        key="eta=0.1,rule=c2.5",
-        params={"eta": 0.1},
-        metrics={"D": 2.1},
-    )
-    b = upsert_child_run(
-        client,
-        exp_id,
-        parent,
-        role="aggregate",
-        key="eta=0.1,rule=c2.5",
-        params={"eta": 0.1},
-        metrics={"D": 2.2},
-        step=1,
-    )
+    cell = {"role": "aggregate", "key": "eta=0.1,rule=c2.5", "params": {"eta": 0.1}}
+    a = upsert_child_run(client, exp_id, parent, **cell, metrics={"D": 2.1})
+    b = upsert_child_run(client, exp_id, parent, **cell, metrics={"D": 2.2}, step=1)  # same run
     assert a == b
     assert client.get_run(a).data.metrics["D"] == 2.2
     assert client.get_run(a).data.params == {"eta": "0.1"}
