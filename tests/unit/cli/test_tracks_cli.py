@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 from sweep_helpers import cli
+from tracks_helpers import TRACKS_FIGURES
 from typer.testing import CliRunner
 
 from cascadesweep.analysis.trajectories import TrajectoryWarning
@@ -58,12 +59,7 @@ def test_analyse_shared_trex_end_to_end(trex_locusts: Path, tmp_path: Path):
     ):
         assert (out / name).exists(), name
     figs = sorted(p.name for p in (out / "figures").iterdir())
-    assert figs == [
-        "distributions.png",
-        "leadership.png",
-        "leadership_vs_threshold.png",
-        "threshold_scan.png",
-    ]
+    assert figs == TRACKS_FIGURES
     summary = json.loads((out / "exponents.json").read_text())
     assert summary["source"]["fps"] == 5 and summary["source"]["n_individuals"] == 15
     assert summary["interval"] is not None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from functools import partial
 
 import numpy as np
 import pytest
@@ -21,8 +22,7 @@ from cascadesweep.recording import (
 BASE = dict(L=5, eta=0.15, steps=700, warmup=120, perturb_every=60, threshold_factors=(2.5,))
 
 
-def params(**kw):
-    return make_params(**{**BASE, **kw})
+params = partial(make_params, **BASE)  # keywords override BASE
 
 
 def positions(traj: xr.Dataset) -> np.ndarray:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from tracks_helpers import planted_leader_group
+from tracks_helpers import TRACKS_FIGURES, planted_leader_group
 
 from cascadesweep.analysis.tracks import TrackSettings, analyse_tracks
 from cascadesweep.errors import StoreError
@@ -69,9 +69,4 @@ def test_output_folder_and_figures_follow_the_umask(leader_result, tmp_path: Pat
     for name in ("exponents.json", "leadership.csv", "figures/leadership.png"):
         assert stat.S_IMODE((out / name).stat().st_mode) == 0o640, name
     figs = sorted(p.name for p in (out / "figures").iterdir())
-    assert figs == [
-        "distributions.png",
-        "leadership.png",
-        "leadership_vs_threshold.png",
-        "threshold_scan.png",
-    ]  # and no temporaries left beside them
+    assert figs == TRACKS_FIGURES  # and no temporaries left beside them

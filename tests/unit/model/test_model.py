@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from functools import partial
 
 import numpy as np
 import pytest
@@ -22,8 +23,7 @@ from cascadesweep.model import (
 SMALL = dict(L=10, eta=0.2, steps=1500, warmup=300, perturb_every=50, threshold_factors=(2.5,))
 
 
-def small(**kw):
-    return make_params(**{**SMALL, **kw})
+small = partial(make_params, **SMALL)  # keywords override SMALL
 
 
 @pytest.mark.parametrize(
