@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 import yaml
 
-from tests.fixtures.bad_input import Case, Invocation, run_case
+from tests.fixtures.bad_input import Case, Invocation, refused_clearly, run_case
 
 BASE: dict[str, Any] = {
     "name": "defs",
@@ -67,10 +67,8 @@ CASES = [
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
 def test_bad_definitions_are_refused_clearly(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
+    out = refused_clearly(case, tmp_path)
     assert out.code == 2
-    assert not out.wrote, out.explain()
 
 
 def test_the_options_are_accepted_by_validate(tmp_path: Path) -> None:

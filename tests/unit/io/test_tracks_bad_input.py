@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_input import Case, Invocation, run_case
+from bad_input import Case, Invocation, refused_clearly, run_case
 
 FAST = ["--thresholds", "0.2:0.6:3", "--min-avalanches", "1", "--n-boot", "0", "--no-figures",
         "--no-track"]  # fmt: skip
@@ -232,9 +232,7 @@ TRACKS_CASES: list[Case] = [
 
 @pytest.mark.parametrize("case", TRACKS_CASES, ids=lambda c: c.id)
 def test_tracks_analyse_refuses_clearly(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
     assert not (tmp_path / "PWNED").exists(), "a pickle payload was executed"
 
 

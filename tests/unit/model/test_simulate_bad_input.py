@@ -12,7 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from bad_input import Case, Invocation, run_case
+from bad_input import Case, Invocation, refused_clearly, run_case
 from readonly import readonly_dir
 
 BASE = ["simulate", "--L", "8", "--eta", "0.2", "--steps", "200", "--warmup", "10",
@@ -94,9 +94,7 @@ SIMULATE_CASES: list[Case] = [
 
 @pytest.mark.parametrize("case", SIMULATE_CASES, ids=lambda c: c.id)
 def test_simulate_refuses_clearly(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
 
 
 def test_the_base_call_runs(tmp_path: Path) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 import yaml
-from bad_input import Case, Invocation, run_case
+from bad_input import Case, Invocation, refused_clearly, run_case
 from readonly import readonly_dir
 
 BASE: dict[str, Any] = {
@@ -294,16 +294,12 @@ SUBMIT_CASES = [_as_submit(c) for c in SWEEP_CASES]
 
 @pytest.mark.parametrize("case", SWEEP_CASES, ids=lambda c: c.id)
 def test_validate_refuses_clearly(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
 
 
 @pytest.mark.parametrize("case", SUBMIT_CASES, ids=lambda c: c.id)
 def test_submit_refuses_before_any_work(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
 
 
 def test_the_base_sweep_is_valid(tmp_path: Path) -> None:

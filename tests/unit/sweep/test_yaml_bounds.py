@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from bad_input import Case, Invocation, run_case
+from bad_input import Case, Invocation, refused_clearly
 
 from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
 from cascadesweep.sweep.document import MAX_DEPTH, MAX_SWEEP_BYTES
@@ -143,16 +143,12 @@ SUBMIT_YAML_CASES = [_as_submit(c) for c in YAML_CASES]
 
 @pytest.mark.parametrize("case", YAML_CASES, ids=lambda c: c.id)
 def test_validate_refuses_hostile_yaml(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
 
 
 @pytest.mark.parametrize("case", SUBMIT_YAML_CASES, ids=lambda c: c.id)
 def test_submit_refuses_hostile_yaml(case: Case, tmp_path: Path) -> None:
-    out = run_case(case, tmp_path)
-    assert out.kind == "clear", out.explain()
-    assert not out.wrote, out.explain()
+    refused_clearly(case, tmp_path)
 
 
 def test_the_base_text_is_valid(tmp_path: Path) -> None:
