@@ -15,16 +15,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from synthetic_sweep import store_synthetic_runs
+from synthetic_sweep import rule_samples, store_synthetic_runs
 
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
-from cascadesweep.analysis.synthetic import truncated_power_law, with_perturbations
+from cascadesweep.analysis.synthetic import with_perturbations
 from cascadesweep.jobs.aggregate import run_aggregate
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name
 from cascadesweep.sweep.store import RunStore
 
 ETA, RULES, PERIOD = 0.2, (2.5, 2.8), 100
+TAUS_SEEDS = ((1.5, 1), (1.3, 2))  # (tau_s, seed) of each rule
 
 
 @pytest.fixture(scope="module")
@@ -44,24 +45,10 @@ def sweep(tmp_path_factory) -> Path:
     }
     path = tmp / "s.yaml"
     path.write_text(yaml.safe_dump(doc))
+    bases = rule_samples([8, 16, 32], 3, 1500, TAUS_SEEDS)
     samples = [
-        with_perturbations(
-            truncated_power_law(
-                [8, 16, 32],
-                tau_s=tau,
-                D=2.0,
-                z=1.0,
-                n_runs=3,
-                n_per_run=1500,
-                seed=seed,
-                rounding="rint",
-                duration_noise=0.2,
-            ),
-            period=PERIOD,
-            background_per_frame=30.0,
-            seed=seed,
-        )
-        for tau, seed in ((1.5, 1), (1.3, 2))
+        with_perturbations(base, period=PERIOD, background_per_frame=30.0, seed=seed)
+        for base, (_, seed) in zip(bases, TAUS_SEEDS, strict=True)
     ]
     store_synthetic_runs(
         path, samples, key_prefix="st", rules=RULES, extra_attrs={"steps": PERIOD * 4000}
