@@ -22,32 +22,17 @@ Issue 21's long probes (does the flock ever stop condensing?)::
 
 from __future__ import annotations
 
-import argparse
-import platform
 import time
 
 import numpy as np
+from _common import cpu_model, parser
 from scipy.spatial import cKDTree
 
 from cascadesweep.model import Simulation, make_params
 
 
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--L", type=int, default=32)
-    ap.add_argument("--eta", type=float, default=0.2)
-    ap.add_argument("--steps", type=int, default=200_000)
-    ap.add_argument("--stretches", type=int, default=10)
+    ap = parser(__doc__, L=32, eta=0.2, steps=200_000, stretches=10)
     ap.add_argument("--position-update", choices=["current", "new"], default="current")
     args = ap.parse_args()
     p = make_params(
@@ -64,7 +49,7 @@ def main() -> None:
     n = p.n_particles
     chunk = args.steps // args.stretches
     print(
-        f"{_cpu()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, "
+        f"{cpu_model()}; L={args.L} (N={n}), eta={args.eta}, perturbed leader, "
         f"position update {args.position_update}, one thread"
     )
     print("| steps | M updates / CPU s | neighbours within R | polarization | rate / first |")
