@@ -1,41 +1,37 @@
-"""Finite-size analysis of a sweep from per-run statistics: the client side of aggregation.
+"""Per-run statistics pooled into a cell: the statistics side of the finite-size analysis.
 
-:func:`aggregate_stats` gives :func:`cascadesweep.analysis.finite_size.aggregate_catalogue`'s
-cells from :class:`~cascadesweep.analysis.run_stats.RunStats` (one per run and
-rule, computed next to the runs) instead of the avalanches:
+The finite-size analysis (:mod:`cascadesweep.analysis.finite_size`) reads only
+:class:`~cascadesweep.analysis.run_stats.RunStats`; this module holds what it
+computes from them:
 
 1. :func:`selection_windows` chooses every cell's window from the runs'
    ``since_perturbation`` histograms (the markers' summaries), exactly as
-   :func:`cascadesweep.analysis.selection.select` does on the pooled catalogue;
-2. the workers reduce each run under its window
-   (:func:`~cascadesweep.analysis.run_stats.compute_run_stats`);
-3. per cell, :class:`StatsFits` asks each run one
-   :class:`~cascadesweep.analysis.run_stats.RunQuery`
-   (the collapse points and duration bins chosen from the pooled statistics),
-   answered where the run's full statistics are, and hands
-   :func:`~cascadesweep.analysis.finite_size.analyse_cell_with` the fits.
+   :func:`cascadesweep.analysis.selection.select` does on the pooled catalogue
+   (the runs are then reduced under their windows,
+   :func:`~cascadesweep.analysis.run_stats.compute_run_stats`);
+2. :func:`cell_queries` chooses a cell's collapse points and duration bins from
+   the pooled compact statistics: one
+   :class:`~cascadesweep.analysis.run_stats.RunQuery` per run, answered where
+   the run's full statistics are;
+3. :class:`StatsFits` makes the cell's fits from the compact statistics and the
+   answers.
 
-Runs are ordered by key and resampled with the same bootstrap weights as in
-the avalanche path, so exponents, errors, replicates and problems are the
-same bit for bit (sizes and durations are integers: their sums are exact);
-only the effective counts ``n_eff`` behind the automatic q range add per-run
-sums instead of pooled ones (equal to rounding).
+Runs are ordered by key and resampled with the same bootstrap weights whether
+their statistics were computed next to a store's runs or from a catalogue in
+memory, so exponents, errors, replicates and problems are the same bit for bit.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from cascadesweep.analysis.collapse import CollapseResult, collapse_counts, collapse_points
-from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import CellAnalysis, analyse_cell_with
 from cascadesweep.analysis.moments import DEFAULT_Q, MomentScalingResult, fit_moment_sums
-from cascadesweep.analysis.problems import Problem, ProblemCode
 from cascadesweep.analysis.run_stats import HIST_POINTS, RunAnswer, RunQuery, RunStats
 from cascadesweep.analysis.scaling import (
     AverageSizeResult,
@@ -52,18 +48,15 @@ from cascadesweep.analysis.selection import (
 from cascadesweep.errors import AnalysisError
 
 __all__ = [
-    "Answerer",
     "NoSummaryHistograms",
     "StatsFits",
-    "aggregate_stats",
+    "ccdf_by_L",
     "ccdf_points",
     "cell_queries",
     "pooled_quantile",
     "selection_windows",
 ]
 
-#: Answers a cell's queries: run key -> query in, run key -> answer out.
-Answerer = Callable[[Mapping[str, RunQuery]], Mapping[str, RunAnswer]]
 _N_POINTS, _MIN_TAIL = 40, 10  # the collapses' defaults in analyse_cell
 
 
@@ -323,83 +316,7 @@ def pooled_quantile(stats: Sequence[RunStats], quantity: str, q: float) -> float
     return float(np.exp(np.log(lo) + frac * (np.log(hi) - np.log(lo))))
 
 
-def _ccdf_points(stats: Sequence[RunStats], quantity: str) -> list[tuple[np.ndarray, np.ndarray]]:
+def ccdf_by_L(stats: Sequence[RunStats], quantity: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per L, ``P_c`` at the histogram points (from the log-binned histograms)."""
     Ls = np.unique([st.L for st in stats])
     return [ccdf_points([st for st in stats if st.L == L], quantity) for L in Ls]
-
-
-def aggregate_stats(
-    stats: Sequence[RunStats],
-    answer: Answerer,
-    rules: Sequence[str],
-    eta_values: Sequence[float],
-    *,
-    variant: str | None = None,
-    selection: Selection | str = Selection.ALL,
-    windows: Sequence[Mapping[str, Any]] = (),
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
-    definition: AvalancheDefinition | None = None,
-) -> list[CellAnalysis]:
-    """Analyse every (eta, rule) from the runs' compact statistics.
-
-    Parameters
-    ----------
-    stats
-        Compact :class:`RunStats` of the chosen runs (on the grid, of the
-        variant), one per run and rule, computed under the selection's windows.
-    answer
-        Answers a cell's queries from the full statistics (on the workers).
-    rules, eta_values, variant
-        The cells: every eta of ``eta_values`` and rule of ``rules``.
-    selection, windows
-        The selection and the window records of :func:`selection_windows`.
-    n_boot, collapse_boot, seed
-        See :func:`~cascadesweep.analysis.finite_size.analyse_cell`.
-    definition
-        The avalanche definition the statistics were computed under (labels the cells).
-    """
-    sel = parse_selection(selection)
-    d = definition or AvalancheDefinition()
-    cells = []
-    for eta in np.asarray(eta_values, np.float64):
-        for label in rules:
-            mine = sorted(
-                (st for st in stats if st.eta == float(eta) and st.rule == label and st.n > 0),
-                key=lambda st: st.key,
-            )
-            cell = CellAnalysis(
-                eta=float(eta),
-                rule=label,
-                threshold=float(mine[0].threshold) if mine else float("nan"),
-                L=np.unique([st.L for st in mine]),
-                n_runs=len(mine),
-                n_avalanches=int(sum(st.n for st in mine)),
-            )
-            if not mine:
-                cell.status = "empty: no avalanches"
-            else:
-                queries, errors = cell_queries(mine)
-                fits = StatsFits(mine, answer(queries), queries, errors)
-                cell.data = {
-                    "ccdf_size": _ccdf_points(mine, "size"),
-                    "ccdf_duration": _ccdf_points(mine, "duration"),
-                }
-                analyse_cell_with(
-                    fits, cell, fits.run_L, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed
-                )
-            cell.variant = variant or ""
-            cell.selection = sel.value
-            cell.definition = d
-            cell.windows = [
-                dict(w) for w in windows if w.get("eta") == float(eta) and w.get("rule") == label
-            ]
-            cell.problems.extend(
-                Problem.of(ProblemCode.NO_INDUCED_RESPONSE, str(w["problem"]), source="selection")
-                for w in cell.windows
-                if w.get("problem")
-            )
-            cells.append(cell)
-    return cells

@@ -1,19 +1,34 @@
-"""Finite-size analysis of one sweep cell: every exponent of an (eta, threshold rule) across L.
+"""Finite-size analysis of a sweep's cells: every exponent of an (eta, threshold rule) across L.
 
-:func:`analyse_cell` takes the avalanches of one cell (sizes, durations, system
-sizes, run labels) and runs the moment analysis of sizes (``D``, ``tau_s``) and
-durations (``z``, ``tau_t``), ``<s>(t) ~ t**m`` at the largest ``L``, the
-scaling relations as z-scores, and the finite-size collapses of ``P_c(s)`` and
-``P_c(t)``. One bootstrap draw over runs (stratified by ``L``) is shared by the
-moment analyses and ``<s>(t)`` so the z-scores are paired. Every exponent
-carries a statistical and a systematic error (the spread of its sensitivity
-refits); the ``<s>(t)`` fit at the largest ``L`` counts the refit at the
-next largest ``L`` among its refits.
-:func:`aggregate_catalogue` does it for every (eta, rule) of a concatenated
-catalogue, after the avalanche selection (:mod:`cascadesweep.analysis.selection`):
-cells are found by their rule *label* (the catalogue's ``rule`` coordinate).
-Pure computation: reading the store and writing the table are the aggregation
-job's (:mod:`cascadesweep.jobs.aggregate`).
+One path, on per-run statistics. The input of every cell is its runs'
+:class:`~cascadesweep.analysis.run_stats.RunStats` (one per run and rule, all
+the sums the fits resample), and the analysis is two pure steps:
+
+1. :func:`plan_cells` groups the statistics into cells and says what each cell
+   needs from its runs' full statistics (:attr:`CellPlan.queries`: counts at the
+   collapse points, sums in the duration bins, chosen from the pooled compact
+   statistics);
+2. the caller answers the queries where the full statistics are (in this
+   process with :func:`~cascadesweep.analysis.run_stats.answer_query`, or on the
+   Dask workers: :mod:`cascadesweep.jobs.run_stats`), and :func:`finish_cells`
+   makes the fits.
+
+Per cell: the moment analysis of sizes (``D``, ``tau_s``) and durations (``z``,
+``tau_t``), ``<s>(t) ~ t**m`` at the largest ``L``, the scaling relations as
+z-scores, and the finite-size collapses of ``P_c(s)`` and ``P_c(t)``. One
+bootstrap draw over runs (stratified by ``L``) is shared by the moment analyses
+and ``<s>(t)`` so the z-scores are paired. Every exponent carries a statistical
+and a systematic error (the spread of its sensitivity refits); the ``<s>(t)``
+fit at the largest ``L`` counts the refit at the next largest ``L`` among its
+refits.
+
+The avalanche entries compute the statistics in process and go through the same
+steps: :func:`aggregate_catalogue` for every (eta, rule) of a concatenated
+catalogue, after the avalanche selection (:mod:`cascadesweep.analysis.selection`;
+cells are found by their rule *label*, the catalogue's ``rule`` coordinate), and
+:func:`analyse_cell` for one cell's avalanche arrays. Pure computation: reading
+the store and writing the table are the aggregation job's
+(:mod:`cascadesweep.jobs.aggregate`).
 
 A fit that cannot be made becomes a :class:`~cascadesweep.analysis.problems.Problem`
 (code ``fit_failed``) of the cell, never a silent number; the cell's
@@ -25,27 +40,34 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from cascadesweep.analysis.collapse import CollapseResult, collapse_ccdfs
+from cascadesweep.analysis.cell_stats import StatsFits, ccdf_by_L, cell_queries
+from cascadesweep.analysis.collapse import CollapseResult
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.distributions import bootstrap_weights
 from cascadesweep.analysis.effective import effective_summary
-from cascadesweep.analysis.moments import MomentScalingResult, fit_moment_scaling
+from cascadesweep.analysis.moments import MomentScalingResult
 from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
     join_codes,
     join_messages,
 )
+from cascadesweep.analysis.run_stats import (
+    RunAnswer,
+    RunQuery,
+    RunStats,
+    answer_query,
+    samples_run_stats,
+)
 from cascadesweep.analysis.scaling import (
     AverageSizeResult,
     ScalingRelations,
     check_scaling_relations,
-    fit_average_size,
 )
 from cascadesweep.analysis.selection import Selection, parse_selection, select, windows_from_attrs
 from cascadesweep.analysis.verdicts import (
@@ -59,12 +81,16 @@ from cascadesweep.errors import CascadesweepError, InputError
 
 __all__ = [
     "STATUS_FITS",
+    "Bootstrap",
     "CellAnalysis",
-    "CellFits",
+    "CellPlan",
     "aggregate_catalogue",
     "analyse_cell",
-    "analyse_cell_with",
+    "analyse_run_stats",
     "cell_status",
+    "finish_cells",
+    "plan_cells",
+    "plan_queries",
 ]
 
 #: The fits whose problems decide a cell's status (see :mod:`cascadesweep.analysis.verdicts`).
@@ -85,6 +111,25 @@ def cell_status(problems: Sequence[Problem], fits: Mapping[str, FitStatus] | Non
     if fits is None:
         fits = fit_statuses(problems, dict.fromkeys(FITS, True))
     return cell_verdict(fits)
+
+
+@dataclass(frozen=True)
+class Bootstrap:
+    """The bootstraps of a cell's fits: one draw over runs shared by the moments and ``<s>(t)``.
+
+    Attributes
+    ----------
+    n_boot
+        Replicates of the moment analyses and ``<s>(t)`` (shared draws).
+    collapse_boot
+        Replicates of each collapse.
+    seed
+        Seed of every bootstrap.
+    """
+
+    n_boot: int = 200
+    collapse_boot: int = 50
+    seed: int = 0
 
 
 @dataclass
@@ -166,130 +211,13 @@ class CellAnalysis:
         return out
 
 
-def analyse_cell(
-    size: np.ndarray,
-    duration: np.ndarray,
-    L: np.ndarray,
-    runs: np.ndarray,
-    *,
-    eta: float = float("nan"),
-    rule: str = "",
-    threshold: float = float("nan"),
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
-) -> CellAnalysis:
-    """All finite-size analyses of one cell; failures become problems, never silent numbers.
+def _fit_cell(fits: StatsFits, cell: CellAnalysis, run_L: np.ndarray, boot: Bootstrap) -> None:
+    """Every fit of one cell from its runs' statistics, filled into ``cell``.
 
-    Parameters
-    ----------
-    size, duration, L, runs
-        Per avalanche: size, duration, system size, run label.
-    eta, rule, threshold
-        Labels of the cell.
-    n_boot
-        Bootstrap replicates of the moment analyses and ``<s>(t)`` (shared draws).
-    collapse_boot
-        Bootstrap replicates of each collapse.
-    seed
-        Seed of every bootstrap.
-    """
-    size = np.asarray(size)
-    Ls = np.unique(np.asarray(L, dtype=np.float64))
-    labels, first = np.unique(np.asarray(runs), return_index=True)
-    cell = CellAnalysis(
-        eta=float(eta),
-        rule=rule,
-        threshold=float(threshold),
-        L=Ls,
-        n_runs=int(labels.size),
-        n_avalanches=int(size.size),
-        data={"size": size, "duration": np.asarray(duration), "L": np.asarray(L), "runs": runs},
-    )
-    if size.size == 0:
-        cell.status = "empty: no avalanches"
-        return cell
-    run_L = np.asarray(L, dtype=np.float64)[first]
-    fits = _AvalancheFits(size, np.asarray(duration), np.asarray(L, dtype=np.float64), runs)
-    return analyse_cell_with(
-        fits, cell, run_L, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed
-    )
-
-
-class CellFits(Protocol):
-    """The fits :func:`analyse_cell_with` orchestrates, from avalanches or from run statistics.
-
-    Runs are the sorted run labels of the cell; ``weights`` are bootstrap
-    weights over them.
-    """
-
-    def moments(self, quantity: str, weights: np.ndarray) -> MomentScalingResult:
-        """The moment analysis of ``"size"`` or ``"duration"``."""
-
-    def average(self, L: float, weights: np.ndarray | None) -> AverageSizeResult:
-        """``<s>(t)`` at one system size (``weights`` over its runs; None: no bootstrap)."""
-
-    def collapse(
-        self, quantity: str, start: tuple[float, float] | None, n_boot: int, seed: int
-    ) -> CollapseResult:
-        """The finite-size collapse of ``P_c`` of ``"size"`` or ``"duration"``."""
-
-
-@dataclass
-class _AvalancheFits:
-    size: np.ndarray
-    duration: np.ndarray
-    L: np.ndarray
-    runs: np.ndarray
-
-    def moments(self, quantity: str, weights: np.ndarray) -> MomentScalingResult:
-        values = self.size if quantity == "size" else self.duration
-        return fit_moment_scaling(values, self.L, self.runs, weights=weights, quantity=quantity)
-
-    def average(self, L: float, weights: np.ndarray | None) -> AverageSizeResult:
-        at = self.L == L
-        if weights is None:
-            return fit_average_size(
-                self.size[at], self.duration[at], None, n_boot=2, sensitivity=False
-            )
-        return fit_average_size(
-            self.size[at], self.duration[at], np.asarray(self.runs)[at], weights=weights
-        )
-
-    def collapse(
-        self, quantity: str, start: tuple[float, float] | None, n_boot: int, seed: int
-    ) -> CollapseResult:
-        values = self.size if quantity == "size" else self.duration
-        Ls = np.unique(self.L)
-        by_L = [self.L == x for x in Ls]
-        r = np.asarray(self.runs)
-        return collapse_ccdfs(
-            [values[m] for m in by_L],
-            Ls,
-            [r[m] for m in by_L],
-            convention="size",
-            start=start,
-            n_boot=n_boot,
-            seed=seed,
-        )
-
-
-def analyse_cell_with(
-    fits: CellFits,
-    cell: CellAnalysis,
-    run_L: np.ndarray,
-    *,
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
-) -> CellAnalysis:
-    """The analyses of :func:`analyse_cell`, from any :class:`CellFits` of the cell's runs.
-
-    ``run_L`` is the system size of each run (sorted run labels); ``cell`` is
-    filled in and returned.
+    ``run_L`` is the system size of each run (runs sorted by key).
     """
     Ls = np.unique(run_L)
-    weights = bootstrap_weights(run_L, n_boot, np.random.default_rng(seed))
+    weights = bootstrap_weights(run_L, boot.n_boot, np.random.default_rng(boot.seed))
 
     def attempt(name: str, fn: Callable[[], Any]) -> Any:
         try:
@@ -331,7 +259,7 @@ def analyse_cell_with(
                 start = (mom.tau, mom.slope)
 
             def fit(q: str = quantity, s0: tuple[float, float] | None = start) -> CollapseResult:
-                return fits.collapse(q, s0, collapse_boot, seed)
+                return fits.collapse(q, s0, boot.collapse_boot, boot.seed)
 
             res = attempt(attr, fit)
             setattr(cell, attr, res)
@@ -346,7 +274,249 @@ def analyse_cell_with(
     }
     cell.fits = fit_statuses(cell.problems, made)
     cell.status = cell_status(cell.problems, cell.fits)
+
+
+@dataclass(frozen=True)
+class CellPlan:
+    """One cell's runs and what it asks of their full statistics (:func:`plan_cells`).
+
+    ``stats`` are the cell's compact statistics with avalanches, sorted by run
+    key; ``queries`` maps run key -> :class:`~cascadesweep.analysis.run_stats.RunQuery`;
+    ``errors`` per quantity the error its collapse raises (too few samples or range).
+    """
+
+    eta: float
+    rule: str
+    stats: tuple[RunStats, ...]
+    queries: Mapping[str, RunQuery]
+    errors: Mapping[str, Exception]
+
+
+def plan_cells(
+    stats: Sequence[RunStats], rules: Sequence[str], eta_values: Sequence[float]
+) -> list[CellPlan]:
+    """The first step: every (eta, rule) cell's runs and the queries its fits need.
+
+    Parameters
+    ----------
+    stats
+        :class:`~cascadesweep.analysis.run_stats.RunStats` of the chosen runs
+        (compact or full), one per run and rule.
+    rules, eta_values
+        The cells: every eta of ``eta_values`` (outer) and rule of ``rules``.
+    """
+    plans = []
+    for eta in np.asarray(eta_values, np.float64):
+        for rule in rules:
+            mine = sorted(
+                (st for st in stats if st.eta == float(eta) and st.rule == rule and st.n > 0),
+                key=lambda st: st.key,
+            )
+            queries, errors = cell_queries(mine) if mine else ({}, {})
+            plans.append(CellPlan(float(eta), rule, tuple(mine), queries, errors))
+    return plans
+
+
+def plan_queries(plans: Sequence[CellPlan]) -> dict[tuple[str, str], RunQuery]:
+    """Every plan's queries, keyed by ``(run key, rule)``: what the caller answers."""
+    return {(key, p.rule): q for p in plans for key, q in p.queries.items()}
+
+
+def finish_cells(
+    plans: Sequence[CellPlan],
+    answers: Mapping[tuple[str, str], RunAnswer],
+    *,
+    variant: str | None = None,
+    selection: Selection = Selection.ALL,
+    windows: Sequence[Mapping[str, Any]] = (),
+    boot: Bootstrap = Bootstrap(),
+    definition: AvalancheDefinition | None = None,
+) -> list[CellAnalysis]:
+    """The second step: every planned cell's fits, from the answers to its queries.
+
+    Parameters
+    ----------
+    plans
+        :func:`plan_cells`.
+    answers
+        ``(run key, rule)`` -> the :class:`~cascadesweep.analysis.run_stats.RunAnswer`
+        to that run's query (:func:`plan_queries`).
+    variant
+        Labels the cells (sweeps over several variants).
+    selection, windows
+        The selection, and the window records per cell (those of
+        :func:`~cascadesweep.analysis.cell_stats.selection_windows`, or the
+        catalogue's ``selection_windows``).
+    boot
+        The bootstraps' sizes and seed.
+    definition
+        The avalanche definition the statistics were computed under (labels the cells).
+    """
+    d = definition or AvalancheDefinition()
+    cells = []
+    for plan in plans:
+        mine = list(plan.stats)
+        cell = CellAnalysis(
+            eta=plan.eta,
+            rule=plan.rule,
+            threshold=float(mine[0].threshold) if mine else float("nan"),
+            L=np.unique([st.L for st in mine]),
+            n_runs=len(mine),
+            n_avalanches=int(sum(st.n for st in mine)),
+        )
+        if not mine:
+            cell.status = "empty: no avalanches"
+        else:
+            mine_answers = {st.key: answers[(st.key, plan.rule)] for st in mine}
+            fits = StatsFits(mine, mine_answers, plan.queries, dict(plan.errors))
+            cell.data = {
+                "ccdf_size": ccdf_by_L(mine, "size"),
+                "ccdf_duration": ccdf_by_L(mine, "duration"),
+            }
+            _fit_cell(fits, cell, fits.run_L, boot)
+        cell.variant = variant or ""
+        cell.selection = selection.value
+        cell.definition = d
+        cell.windows = [
+            dict(w) for w in windows if w.get("eta") == plan.eta and w.get("rule") == plan.rule
+        ]
+        cell.problems.extend(
+            Problem.of(ProblemCode.NO_INDUCED_RESPONSE, str(w["problem"]), source="selection")
+            for w in cell.windows
+            if w.get("problem")
+        )
+        cells.append(cell)
+    return cells
+
+
+def analyse_run_stats(
+    stats: Sequence[RunStats],
+    rules: Sequence[str],
+    eta_values: Sequence[float],
+    *,
+    variant: str | None = None,
+    selection: Selection = Selection.ALL,
+    windows: Sequence[Mapping[str, Any]] = (),
+    boot: Bootstrap = Bootstrap(),
+) -> list[CellAnalysis]:
+    """Both steps in this process, from the runs' *full* statistics (the kernel's avalanches).
+
+    The arguments are those of :func:`plan_cells` and :func:`finish_cells`.
+    """
+    full = {(st.key, st.rule): st for st in stats}
+    plans = plan_cells(stats, rules, eta_values)
+    answers = {k: answer_query(full[k], q) for k, q in plan_queries(plans).items()}
+    return finish_cells(
+        plans, answers, variant=variant, selection=selection, windows=windows, boot=boot
+    )
+
+
+def analyse_cell(
+    size: np.ndarray,
+    duration: np.ndarray,
+    L: np.ndarray,
+    runs: np.ndarray,
+    *,
+    eta: float = float("nan"),
+    rule: str = "",
+    threshold: float = float("nan"),
+    n_boot: int = 200,
+    collapse_boot: int = 50,
+    seed: int = 0,
+) -> CellAnalysis:
+    """All finite-size analyses of one cell; failures become problems, never silent numbers.
+
+    The runs' statistics are computed here and analysed as :func:`finish_cells` does.
+
+    Parameters
+    ----------
+    size, duration, L, runs
+        Per avalanche: size, duration, system size, run label.
+    eta, rule, threshold
+        Labels of the cell.
+    n_boot
+        Bootstrap replicates of the moment analyses and ``<s>(t)`` (shared draws).
+    collapse_boot
+        Bootstrap replicates of each collapse.
+    seed
+        Seed of every bootstrap.
+    """
+    size, duration = np.asarray(size), np.asarray(duration)
+    Lf = np.asarray(L, dtype=np.float64)
+    labels, idx = np.unique(np.asarray(runs), return_inverse=True)
+    order = np.argsort(idx, kind="stable")
+    width = len(str(labels.size))  # keys sort as the labels do
+    stats = [
+        samples_run_stats(
+            size[grp],
+            duration[grp],
+            key=f"{i:0{width}d}",
+            L=float(Lf[grp[0]]),
+            eta=0.0,  # a placeholder: the cell is labelled below
+            variant="",
+            rule=rule,
+            threshold=float(threshold),
+            selection=Selection.ALL,
+            window=None,
+            definition=AvalancheDefinition(),
+        )
+        for i, grp in enumerate(np.split(order, np.flatnonzero(np.diff(idx[order])) + 1))
+        if grp.size
+    ]
+    (cell,) = analyse_run_stats(stats, [rule], [0.0], boot=Bootstrap(n_boot, collapse_boot, seed))
+    cell.eta, cell.threshold = float(eta), float(threshold)
+    cell.data = {"size": size, "duration": duration, "L": np.asarray(L), "runs": runs}
     return cell
+
+
+def _catalogue_stats(
+    chosen: xr.Dataset, selection: Selection, windows: Sequence[Mapping[str, Any]]
+) -> list[RunStats]:
+    """The full statistics of every (run, rule) of a selected catalogue."""
+    runs = np.asarray(chosen["run_key"].values).astype(str)
+    rv = np.asarray(chosen["rule"].values).astype(str)
+    if runs.size == 0:
+        return []
+    Lv = np.asarray(chosen["L"].values, dtype=np.float64)
+    ev = np.asarray(chosen["eta"].values, dtype=np.float64)
+    thr = np.asarray(chosen["threshold"].values, dtype=np.float64)
+    size = np.asarray(chosen["size"].values)
+    duration = np.asarray(chosen["duration"].values)
+    variant = (
+        np.asarray(chosen["variant"].values).astype(str)
+        if "variant" in chosen.variables
+        else np.full(runs.size, "")
+    )
+    _, run_idx = np.unique(runs, return_inverse=True)
+    rule_ids, rule_idx = np.unique(rv, return_inverse=True)
+    pair = run_idx.astype(np.int64) * rule_ids.size + rule_idx
+    order = np.argsort(pair, kind="stable")
+    out = []
+    for grp in np.split(order, np.flatnonzero(np.diff(pair[order])) + 1):
+        i = grp[0]
+        out.append(
+            samples_run_stats(
+                size[grp],
+                duration[grp],
+                key=str(runs[i]),
+                L=float(Lv[i]),
+                eta=float(ev[i]),
+                variant=str(variant[i]),
+                rule=str(rv[i]),
+                threshold=float(thr[i]),
+                selection=selection,
+                window=_window_of(windows, Lv[i], ev[i], str(rv[i])),
+                definition=AvalancheDefinition(),
+            )
+        )
+    return out
+
+
+def _window_of(windows: Sequence[Mapping[str, Any]], L: float, eta: float, rule: str) -> int | None:
+    for w in windows:
+        if "L" not in w or (w["L"] == L and w.get("eta") == eta and w.get("rule") == rule):
+            return None if w.get("window") is None else int(w["window"])
+    return None
 
 
 def aggregate_catalogue(
@@ -363,6 +533,10 @@ def aggregate_catalogue(
     seed: int = 0,
 ) -> list[CellAnalysis]:
     """Analyse every (eta, rule) of a concatenated catalogue across its system sizes.
+
+    The avalanches are selected on the pooled catalogue, reduced to each run's
+    statistics here, and analysed as the per-run statistics of a store are
+    (:func:`plan_cells`, :func:`finish_cells`).
 
     Parameters
     ----------
@@ -381,7 +555,7 @@ def aggregate_catalogue(
         Which avalanches count (:func:`cascadesweep.analysis.selection.select`);
         the automatic window is chosen per (variant, L, eta, rule).
     n_boot, collapse_boot, seed
-        See :func:`analyse_cell`.
+        See :func:`finish_cells`.
     """
     missing = [
         n
@@ -411,40 +585,15 @@ def aggregate_catalogue(
     if sel_kind is not Selection.ALL and chosen.sizes["avalanche"]:
         chosen = select(chosen, sel_kind, window, strict=False)
     windows = windows_from_attrs(chosen.attrs)
-    Lv = np.asarray(chosen["L"].values, dtype=np.float64)
     ev = np.asarray(chosen["eta"].values, dtype=np.float64)
-    rv = np.asarray(chosen["rule"].values).astype(str)
-    thr = np.asarray(chosen["threshold"].values, dtype=np.float64)
     etas = np.unique(ev) if eta_values is None else np.asarray(eta_values, np.float64)
-    size = np.asarray(chosen["size"].values)
-    duration = np.asarray(chosen["duration"].values)
-    runs = np.asarray(chosen["run_key"].values).astype(str)
-    cells = []
-    for eta in etas:
-        for label in rules:
-            sel = (ev == float(eta)) & (rv == label)
-            th = float(thr[sel][0]) if sel.any() else float("nan")
-            cell = analyse_cell(
-                size[sel],
-                duration[sel],
-                Lv[sel],
-                runs[sel],
-                eta=float(eta),
-                rule=label,
-                threshold=th,
-                n_boot=n_boot,
-                collapse_boot=collapse_boot,
-                seed=seed,
-            )
-            cell.variant = variant or ""
-            cell.selection = sel_kind.value
-            cell.windows = [
-                w for w in windows if w.get("eta") == float(eta) and w.get("rule") == label
-            ]
-            cell.problems.extend(
-                Problem.of(ProblemCode.NO_INDUCED_RESPONSE, str(w["problem"]), source="selection")
-                for w in cell.windows
-                if w.get("problem")
-            )
-            cells.append(cell)
-    return cells
+    stats = _catalogue_stats(chosen, sel_kind, windows)
+    return analyse_run_stats(
+        stats,
+        rules,
+        [float(e) for e in etas],
+        variant=variant,
+        selection=sel_kind,
+        windows=windows,
+        boot=Bootstrap(n_boot, collapse_boot, seed),
+    )

@@ -51,6 +51,7 @@ __all__ = [
     "RunStats",
     "answer_query",
     "compute_run_stats",
+    "samples_run_stats",
 ]
 
 #: Version of the statistics: a cached entry of another version is recomputed.
@@ -188,6 +189,51 @@ def _quantity(x: np.ndarray) -> QuantityStats:
     return QuantityStats(power[0], float(values[0]), top, hist, values, counts.astype(np.int64))
 
 
+def samples_run_stats(
+    size: np.ndarray,
+    duration: np.ndarray,
+    *,
+    key: str,
+    L: float,
+    eta: float,
+    variant: str,
+    rule: str,
+    threshold: float,
+    selection: Selection,
+    window: int | None,
+    definition: AvalancheDefinition,
+) -> RunStats:
+    """The full :class:`RunStats` of one run's selected avalanches under one rule.
+
+    ``size`` and ``duration`` are the avalanches already selected (and
+    redefined); the other fields label them. Shared by :func:`compute_run_stats`
+    (one stored run) and the catalogue path
+    (:func:`cascadesweep.analysis.finite_size.aggregate_catalogue`).
+    """
+    s = as_samples(size, "size")
+    t = as_samples(duration, "duration")
+    t_values, t_idx = np.unique(t, return_inverse=True)
+    return RunStats(
+        key=key,
+        L=float(L),
+        eta=float(eta),
+        variant=variant,
+        rule=rule,
+        threshold=float(threshold),
+        selection=selection.value,
+        window=None if window is None else int(window),
+        n=int(s.size),
+        size=_quantity(s),
+        duration=_quantity(t),
+        t_values=t_values,
+        t_count=np.bincount(t_idx, minlength=t_values.size).astype(np.float64),
+        t_ssum=np.bincount(t_idx, weights=s, minlength=t_values.size),
+        t_s2sum=np.bincount(t_idx, weights=s * s, minlength=t_values.size),
+        min_active=definition.min_active,
+        merge_gap=definition.merge_gap,
+    )
+
+
 def compute_run_stats(
     ds: xr.Dataset,
     rules: list[str] | tuple[str, ...],
@@ -233,28 +279,19 @@ def compute_run_stats(
                 mine = mine.isel(avalanche=slice(0, 0))
             else:
                 mine = select(mine, sel, int(window))
-        s = as_samples(mine["size"].values, "size")
-        t = as_samples(mine["duration"].values, "duration")
-        t_values, t_idx = np.unique(t, return_inverse=True)
         out.append(
-            RunStats(
+            samples_run_stats(
+                mine["size"].values,
+                mine["duration"].values,
                 key=str(attrs["run_key"]),
                 L=float(attrs["L"]),
                 eta=float(attrs["eta"]),
                 variant=str(attrs.get("variant", "")),
                 rule=rule,
                 threshold=float(values.get(rule, np.nan)),
-                selection=sel.value,
-                window=None if window is None else int(window),
-                n=int(s.size),
-                size=_quantity(s),
-                duration=_quantity(t),
-                t_values=t_values,
-                t_count=np.bincount(t_idx, minlength=t_values.size).astype(np.float64),
-                t_ssum=np.bincount(t_idx, weights=s, minlength=t_values.size),
-                t_s2sum=np.bincount(t_idx, weights=s * s, minlength=t_values.size),
-                min_active=d.min_active,
-                merge_gap=d.merge_gap,
+                selection=sel,
+                window=window,
+                definition=d,
             )
         )
     return out

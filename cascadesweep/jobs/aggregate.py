@@ -45,7 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from cascadesweep.analysis.finite_size import CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.selection import Selection
 from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
@@ -337,7 +338,13 @@ def _track(
 
 
 def _aggregate_catalogue(
-    cfg: Any, store: Any, rules: list[str], sel: Any, win: Any, say: Echo, **opts: Any
+    cfg: Any,
+    store: Any,
+    rules: list[str],
+    sel: Selection,
+    win: int | str | None,
+    say: Echo,
+    boot: Bootstrap,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells from the whole catalogue in memory (``method="catalogue"``)."""
     avalanches, per_run = store.load_catalogue()
@@ -350,9 +357,17 @@ def _aggregate_catalogue(
     out = []
     for variant in variants:
         found = aggregate_catalogue(
-            avalanches, rules, L_values=cfg.grid.L, eta_values=cfg.grid.eta, variant=variant,
-            selection=sel, window=win, **opts,
-        )  # fmt: skip
+            avalanches,
+            rules,
+            L_values=cfg.grid.L,
+            eta_values=cfg.grid.eta,
+            variant=variant,
+            selection=sel,
+            window=win,
+            n_boot=boot.n_boot,
+            collapse_boot=boot.collapse_boot,
+            seed=boot.seed,
+        )
         out.append((variant, found))
     return out, n_runs
 
@@ -407,7 +422,7 @@ def run_aggregate(
     sel = parse_selection(selection if selection is not None else cfg.analysis.selection)
     win = window if window is not None else cfg.analysis.window
     definition = cfg.analysis.definition
-    opts: dict[str, Any] = dict(n_boot=n_boot, collapse_boot=collapse_boot, seed=seed)
+    boot = Bootstrap(n_boot, collapse_boot, seed)
     if method not in ("stats", "catalogue"):
         raise InputError(f"method must be 'stats' or 'catalogue', got {method!r}")
     if method == "catalogue" and not definition.is_default:
@@ -429,7 +444,7 @@ def run_aggregate(
                 if client is None and cluster:
                     client = stack.enter_context(open_client(cfg, echo=say))
                 found_all, n_runs = aggregate_store(
-                    cfg, store, rules, sel, win, client, say, definition=definition, **opts
+                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
                 )
         except NoSummaryHistograms as exc:
             if not definition.is_default:
@@ -437,7 +452,7 @@ def run_aggregate(
             say(f"{exc}: every avalanche is loaded instead")
             method = "catalogue"
     if method == "catalogue":
-        found_all, n_runs = _aggregate_catalogue(cfg, store, rules, sel, win, say, **opts)
+        found_all, n_runs = _aggregate_catalogue(cfg, store, rules, sel, win, say, boot)
     cells = []
     for _variant, found in found_all:
         if not cfg.multi_variant:

@@ -4,10 +4,13 @@
 the selection windows from them
 (:func:`~cascadesweep.analysis.cell_stats.selection_windows`), has every run of
 the grid reduced next to it (:func:`~cascadesweep.jobs.run_stats.collect_run_stats`:
-one Dask task per run, cached beside the run), and analyses each cell on the
-client from the compact statistics
-(:func:`~cascadesweep.analysis.cell_stats.aggregate_stats`). The numbers are
-those of the catalogue path (``run_aggregate(..., method="catalogue")``).
+one Dask task per run, cached beside the run), and analyses the cells in the
+analysis's two steps: :func:`~cascadesweep.analysis.finite_size.plan_cells` on
+the compact statistics gives each run's queries, the workers answer them
+(:meth:`~cascadesweep.jobs.run_stats.StatsCollection.answer`), and
+:func:`~cascadesweep.analysis.finite_size.finish_cells` fits. The numbers are
+those of the catalogue path (``run_aggregate(..., method="catalogue")``), which
+goes through the same steps.
 """
 
 from __future__ import annotations
@@ -15,9 +18,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
+from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import CellAnalysis
+from cascadesweep.analysis.finite_size import (
+    Bootstrap,
+    CellAnalysis,
+    finish_cells,
+    plan_cells,
+    plan_queries,
+)
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
@@ -36,9 +45,7 @@ def aggregate_store(
     client: Any,
     say: Callable[[str], None],
     *,
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
+    boot: Bootstrap = Bootstrap(),
     definition: AvalancheDefinition | None = None,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells of a sweep from its runs' statistics, and the complete runs.
@@ -53,7 +60,7 @@ def aggregate_store(
         A :class:`distributed.Client` (None: compute in this process).
     say
         Progress notes.
-    n_boot, collapse_boot, seed
+    boot
         Bootstrap sizes and seed.
     definition
         What counts as one avalanche (default: the kernel's); the windows are
@@ -74,34 +81,35 @@ def aggregate_store(
     out = []
     for variant in variants:
         windows, described = selection_windows(
-            summaries, rules, sel, win, L_values=cfg.grid.L, eta_values=cfg.grid.eta,
+            summaries,
+            rules,
+            sel,
+            win,
+            L_values=cfg.grid.L,
+            eta_values=cfg.grid.eta,
             variant=variant,
-        )  # fmt: skip
+        )
         keys_rules: dict[str, list[str]] = {}
         for key, rule in windows:
             keys_rules.setdefault(key, []).append(rule)
         collection = collect_run_stats(
             store.url, store.storage_options, keys_rules, sel.value, windows, client, definition
         )
+        plans = plan_cells(collection.compact, rules, cfg.grid.eta)
+        answers = collection.answer(plan_queries(plans))
+        collection.release()
         cells = []
-        for rule in with_progress(rules, f"cells {variant or sel.value}", unit="rule"):
+        for plan in with_progress(plans, f"cells {variant or sel.value}", unit="cell"):
             cells.extend(
-                aggregate_stats(
-                    [st for st in collection.compact if st.rule == rule],
-                    collection.answerer(rule),
-                    [rule],
-                    cfg.grid.eta,
+                finish_cells(
+                    [plan],
+                    answers,
                     variant=variant,
                     selection=sel,
                     windows=described,
-                    n_boot=n_boot,
-                    collapse_boot=collapse_boot,
-                    seed=seed,
+                    boot=boot,
                     definition=definition,
                 )
             )
-        collection.release()
-        order = {(e, r): i for i, (e, r) in enumerate((e, r) for e in cfg.grid.eta for r in rules)}
-        cells.sort(key=lambda c: order[(c.eta, c.rule)])
         out.append((variant, cells))
     return out, len(summaries)

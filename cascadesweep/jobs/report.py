@@ -44,6 +44,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.cell_stats import ccdf_points, pooled_quantile
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.analysis.turning import (
     estimate_turning_cutoff,
     order_parameter_table,
@@ -605,10 +606,17 @@ def build_report(
             if client is None and cluster:
                 client = stack.enter_context(open_client(cfg, echo=say))
             by_selection = gather(
-                store, mine, rules, wanted, window=cfg.analysis.window, client=client, say=say,
-                n_boot=n_boot, collapse_boot=collapse_boot, seed=seed, fss_variants=leaders,
+                store,
+                mine,
+                rules,
+                wanted,
+                window=cfg.analysis.window,
+                client=client,
+                say=say,
+                boot=Bootstrap(n_boot, collapse_boot, seed),
+                fss_variants=leaders,
                 definition=definition,
-            )  # fmt: skip
+            )
     except NoSummaryHistograms as exc:
         raise StoreError(
             f"{exc}: the report needs them for selection {', '.join(chosen)}; "

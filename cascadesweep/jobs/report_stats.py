@@ -19,13 +19,19 @@ from typing import Any
 
 import xarray as xr
 
-from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
+from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import CellAnalysis
+from cascadesweep.analysis.finite_size import (
+    Bootstrap,
+    CellAnalysis,
+    finish_cells,
+    plan_cells,
+    plan_queries,
+)
 from cascadesweep.analysis.run_stats import RunStats
-from cascadesweep.analysis.selection import parse_selection
+from cascadesweep.analysis.selection import Selection, parse_selection
 from cascadesweep.catalogue import stack_runs
-from cascadesweep.jobs.run_stats import collect_run_stats
+from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
 from cascadesweep.messages import with_progress
 
 __all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
@@ -66,6 +72,46 @@ def load_runs(store: Any, keys: Iterable[str]) -> xr.Dataset:
     return stack_runs(slim)
 
 
+def _fss_cells(
+    collection: StatsCollection,
+    rules: Sequence[str],
+    variant: str,
+    sel: Selection,
+    described: Sequence[Mapping[str, Any]],
+    boot: Bootstrap,
+    definition: AvalancheDefinition | None,
+    say: Callable[[str], None],
+) -> list[CellAnalysis]:
+    """The (eta, rule) cells of one variant with >= :data:`MIN_SIZES_FSS` sizes, analysed."""
+    plans = []
+    for rule in rules:
+        of_rule = [st for st in collection.compact if st.rule == rule and st.n > 0]
+        for eta in sorted({st.eta for st in of_rule}):
+            sizes = {st.L for st in of_rule if st.eta == eta}
+            if len(sizes) < MIN_SIZES_FSS:
+                continue
+            say(
+                f"finite-size scaling: {variant} η={eta:g} {rule} {sel.value} over "
+                f"L={sorted(int(x) for x in sizes)}"
+            )
+            plans.extend(plan_cells(of_rule, [rule], [eta]))
+    answers = collection.answer(plan_queries(plans))
+    windows = [w for w in described if w.get("variant") == variant]
+    return [
+        cell
+        for plan in with_progress(plans, f"cells {variant} {sel.value}", unit="cell")
+        for cell in finish_cells(
+            [plan],
+            answers,
+            variant=variant,
+            selection=sel,
+            windows=windows,
+            boot=boot,
+            definition=definition,
+        )
+    ]
+
+
 def gather(
     store: Any,
     summaries: Mapping[str, Mapping[str, Any]],
@@ -75,9 +121,7 @@ def gather(
     window: int | str | None,
     client: Any,
     say: Callable[[str], None],
-    n_boot: int,
-    collapse_boot: int,
-    seed: int,
+    boot: Bootstrap,
     fss_variants: Sequence[str],
     definition: AvalancheDefinition | None = None,
 ) -> dict[str, SelectionData]:
@@ -95,7 +139,7 @@ def gather(
     window, client
         The selections' window; the Dask client whose workers compute the
         statistics (None: this process, one run at a time).
-    n_boot, collapse_boot, seed
+    boot
         Bootstrap sizes and seed of the cells.
     fss_variants
         Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes
@@ -135,31 +179,9 @@ def gather(
             )  # fmt: skip
             data.stats.extend(collection.compact)
             if variant in fss_variants:
-                for rule in with_progress(rules, f"cells {variant} {sel.value}", unit="rule"):
-                    of_rule = [st for st in collection.compact if st.rule == rule and st.n > 0]
-                    for eta in sorted({st.eta for st in of_rule}):
-                        sizes = {st.L for st in of_rule if st.eta == eta}
-                        if len(sizes) < MIN_SIZES_FSS:
-                            continue
-                        say(
-                            f"finite-size scaling: {variant} η={eta:g} {rule} {sel.value} over "
-                            f"L={sorted(int(x) for x in sizes)}"
-                        )
-                        data.cells.extend(
-                            aggregate_stats(
-                                [st for st in of_rule if st.eta == eta],
-                                collection.answerer(rule),
-                                [rule],
-                                [eta],
-                                variant=variant,
-                                selection=sel,
-                                windows=[w for w in described if w.get("variant") == variant],
-                                n_boot=n_boot,
-                                collapse_boot=collapse_boot,
-                                seed=seed,
-                                definition=definition,
-                            )
-                        )
+                data.cells.extend(
+                    _fss_cells(collection, rules, variant, sel, described, boot, definition, say)
+                )
             collection.release()
         data.stats.sort(key=lambda st: (st.key, st.rule))
     return out

@@ -99,8 +99,8 @@ def _compact(stats: dict[str, RunStats]) -> dict[str, RunStats]:
     return {rule: st.compact() for rule, st in stats.items()}
 
 
-def _answer(stats: dict[str, RunStats], rule: str, query: RunQuery) -> RunAnswer:
-    return answer_query(stats[rule], query)
+def _answer(stats: dict[str, RunStats], queries: Mapping[str, RunQuery]) -> dict[str, RunAnswer]:
+    return {rule: answer_query(stats[rule], q) for rule, q in queries.items()}
 
 
 class StatsCollection:
@@ -113,17 +113,30 @@ class StatsCollection:
         self._held = held
         self._client = client
 
-    def answerer(self, rule: str) -> Any:
-        """An :data:`~cascadesweep.analysis.cell_stats.Answerer` for one rule's cells."""
+    def answer(
+        self, queries: Mapping[tuple[str, str], RunQuery]
+    ) -> dict[tuple[str, str], RunAnswer]:
+        """Answer ``(run key, rule) -> query`` from the full statistics, where they are.
 
-        def answer(queries: Mapping[str, RunQuery]) -> dict[str, RunAnswer]:
-            keys = sorted(queries)
-            if self._client is None:
-                return {k: _answer(run_stats_task(*self._held[k]), rule, queries[k]) for k in keys}
-            futs = [self._client.submit(_answer, self._held[k], rule, queries[k]) for k in keys]
-            return dict(zip(keys, self._client.gather(futs), strict=True))
-
-        return answer
+        The queries are those of
+        :func:`~cascadesweep.analysis.finite_size.plan_queries`; one task per run
+        answers all of its rules (on the workers, or here reading the run's
+        full statistics back from the cache).
+        """
+        by_key: dict[str, dict[str, RunQuery]] = {}
+        for (key, rule), query in queries.items():
+            by_key.setdefault(key, {})[rule] = query
+        keys = sorted(by_key)
+        if self._client is None:
+            found = [_answer(run_stats_task(*self._held[k]), by_key[k]) for k in keys]
+        else:
+            futs = [self._client.submit(_answer, self._held[k], by_key[k]) for k in keys]
+            found = self._client.gather(futs)
+        return {
+            (k, rule): a
+            for k, answers in zip(keys, found, strict=True)
+            for rule, a in answers.items()
+        }
 
     def release(self) -> None:
         """Drop the full statistics (on the workers)."""
@@ -168,10 +181,10 @@ def collect_run_stats(
     futures = {}
     for k in keys:
         rules, wins = args[k]
+        task_args = (url, dict(storage_options), k, rules, selection, wins, definition)
         futures[k] = client.submit(
-            run_stats_task, url, dict(storage_options), k, rules, selection, wins, definition,
-            key=f"cascadesweep-stats-{k}-{token}", pure=False,
-        )  # fmt: skip
+            run_stats_task, *task_args, key=f"cascadesweep-stats-{k}-{token}", pure=False
+        )
     from distributed import as_completed
 
     pending = {client.submit(_compact, futures[k]): k for k in keys}
