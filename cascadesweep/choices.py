@@ -1,14 +1,50 @@
-"""Named choices of the tracked-data commands, importable without numpy (the CLI's parser).
+"""Named choices of the analysis and the tracked-data commands, importable without numpy.
 
-The model's choices (:class:`cascadesweep.params.Variant`,
-:class:`cascadesweep.params.Selection`) live beside the model's parameters.
+Each option set is a :class:`~enum.StrEnum`; a string from a user becomes one
+at the boundary (config, CLI, public function: :func:`parse_choice`) and
+travels further as the enum. The model's choices
+(:class:`cascadesweep.params.Variant`, :class:`cascadesweep.params.Selection`)
+live beside the model's parameters.
 """
 
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import TypeVar
 
-__all__ = ["NullForm", "TrackFormat"]
+from cascadesweep.errors import InputError
+
+__all__ = ["Convention", "NullForm", "Quantity", "TrackFormat", "parse_choice"]
+
+
+E = TypeVar("E", bound=StrEnum)
+
+
+def parse_choice(kind: type[E], value: object, name: str) -> E:
+    """``value`` as a member of ``kind``; an :class:`~cascadesweep.errors.InputError` naming
+    the field, the value and the choices for anything else."""
+    if isinstance(value, kind):
+        return value
+    try:
+        return kind(str(value))
+    except ValueError:
+        choices = ", ".join(repr(m.value) for m in kind)
+        raise InputError(f"{name} must be one of {choices}, got {value!r}") from None
+
+
+class Quantity(StrEnum):
+    """What an analysis measures: sizes (``D``, ``tau_s``) or durations (``z``, ``tau_t``)."""
+
+    SIZE = "size"
+    DURATION = "duration"
+
+
+class Convention(StrEnum):
+    """The sign convention of a collapse's cutoff (:mod:`cascadesweep.analysis.collapse`)."""
+
+    SIZE = "size"  # s_c = L**D (Eq. 6)
+    THRESHOLD = "threshold"  # s_c = phi**-sigma (Eq. 4)
+    GENERIC = "generic"  # s_c = lambda**c
 
 
 class TrackFormat(StrEnum):

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.collapse import CollapseResult, collapse_counts, collapse_points
-from cascadesweep.analysis.moments import DEFAULT_Q, MomentScalingResult, fit_moment_sums
+from cascadesweep.analysis.moments import DEFAULT_Q, MomentFit, MomentScalingResult, fit_moment_sums
 from cascadesweep.analysis.run_stats import HIST_POINTS, RunAnswer, RunQuery, RunStats
 from cascadesweep.analysis.scaling import (
     AverageSizeResult,
@@ -45,6 +45,7 @@ from cascadesweep.analysis.selection import (
     choose_window,
     parse_selection,
 )
+from cascadesweep.choices import Quantity
 from cascadesweep.errors import AnalysisError
 
 __all__ = [
@@ -236,13 +237,13 @@ class StatsFits:
     def run_L(self) -> np.ndarray:
         return np.array([st.L for st in self.stats], np.float64)
 
-    def moments(self, quantity: str, weights: np.ndarray) -> MomentScalingResult:
+    def moments(self, quantity: Quantity, weights: np.ndarray) -> MomentScalingResult:
         q = [getattr(st, quantity) for st in self.stats]
         sums = np.array([x.sums(DEFAULT_Q) for x in q])
         sums_2q = np.array([x.sums(2.0 * DEFAULT_Q) for x in q])
         counts = np.array([st.n for st in self.stats], np.float64)
         return fit_moment_sums(
-            sums, sums_2q, counts, self.run_L, weights=weights, quantity=quantity
+            sums, sums_2q, counts, self.run_L, MomentFit(quantity=quantity), weights=weights
         )
 
     def average(self, L: float, weights: np.ndarray | None) -> AverageSizeResult:
@@ -255,7 +256,7 @@ class StatsFits:
         return fit_binned_average_size(*arrays, weights=weights)
 
     def collapse(
-        self, quantity: str, start: tuple[float, float] | None, n_boot: int, seed: int
+        self, quantity: Quantity, start: tuple[float, float] | None, n_boot: int, seed: int
     ) -> CollapseResult:
         if quantity in self.errors:
             raise self.errors[quantity]

@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.distributions import bootstrap_weights
-from cascadesweep.analysis.moments import DEFAULT_Q, fit_moment_scaling, fit_moment_sums
+from cascadesweep.analysis.moments import DEFAULT_Q, MomentFit, fit_moment_scaling, fit_moment_sums
 from cascadesweep.analysis.run_stats import RunStats
+from cascadesweep.choices import Quantity
 from cascadesweep.errors import CascadesweepError
 
 __all__ = ["ConvergencePoint", "exponent_convergence", "exponent_convergence_stats"]
@@ -53,7 +54,7 @@ class ConvergencePoint:
 
 
 #: Fits one quantity on the runs of a window: (quantity, run mask, weights) -> result.
-WindowFit = Callable[[str, np.ndarray, np.ndarray], Any]
+WindowFit = Callable[[Quantity, np.ndarray, np.ndarray], Any]
 
 
 def exponent_convergence(
@@ -89,7 +90,7 @@ def exponent_convergence(
     runs = np.asarray(runs)
     _, first, inverse = np.unique(runs, return_index=True, return_inverse=True)
 
-    def fit(quantity: str, keep_runs: np.ndarray, weights: np.ndarray) -> Any:
+    def fit(quantity: Quantity, keep_runs: np.ndarray, weights: np.ndarray) -> Any:
         keep = keep_runs[inverse]
         return fit_moment_scaling(
             data[quantity][keep], Lv[keep], runs[keep], weights=weights, quantity=quantity
@@ -110,13 +111,16 @@ def exponent_convergence_stats(
     run_L = np.array([st.L for st in runs], np.float64)
     counts = np.array([st.n for st in runs], np.float64)
 
-    def fit(quantity: str, keep: np.ndarray, weights: np.ndarray) -> Any:
+    def fit(quantity: Quantity, keep: np.ndarray, weights: np.ndarray) -> Any:
         q = [getattr(st, quantity) for st, k in zip(runs, keep, strict=True) if k]
         return fit_moment_sums(
             np.array([x.sums(DEFAULT_Q) for x in q]),
             np.array([x.sums(2.0 * DEFAULT_Q) for x in q]),
-            counts[keep], run_L[keep], weights=weights, quantity=quantity,
-        )  # fmt: skip
+            counts[keep],
+            run_L[keep],
+            MomentFit(quantity=quantity),
+            weights=weights,
+        )
 
     return _convergence(run_L, fit, min_sizes, n_boot, seed)
 
@@ -137,7 +141,7 @@ def _convergence(
         values: dict[str, float] = {}
         problems: list[str] = []
         weights = bootstrap_weights(run_L[keep], n_boot, np.random.default_rng(seed))
-        for quantity in ("size", "duration"):
+        for quantity in Quantity:
             try:
                 res = fit(quantity, keep, weights)
             except CascadesweepError as exc:

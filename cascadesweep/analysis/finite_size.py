@@ -77,6 +77,7 @@ from cascadesweep.analysis.verdicts import (
     cell_verdict,
     fit_statuses,
 )
+from cascadesweep.choices import Quantity
 from cascadesweep.errors import CascadesweepError, InputError
 
 __all__ = [
@@ -111,6 +112,10 @@ def cell_status(problems: Sequence[Problem], fits: Mapping[str, FitStatus] | Non
     if fits is None:
         fits = fit_statuses(problems, dict.fromkeys(FITS, True))
     return cell_verdict(fits)
+
+
+#: A collapse's extra starting point, ``(tau, exponent)`` from the moments.
+Start = tuple[float, float] | None
 
 
 @dataclass(frozen=True)
@@ -226,8 +231,8 @@ def _fit_cell(fits: StatsFits, cell: CellAnalysis, run_L: np.ndarray, boot: Boot
             cell.problems.append(Problem.of(ProblemCode.FIT_FAILED, str(exc), source=name))
             return None
 
-    cell.sizes = attempt("sizes", lambda: fits.moments("size", weights))
-    cell.durations = attempt("durations", lambda: fits.moments("duration", weights))
+    cell.sizes = attempt("sizes", lambda: fits.moments(Quantity.SIZE, weights))
+    cell.durations = attempt("durations", lambda: fits.moments(Quantity.DURATION, weights))
     cols = np.flatnonzero(run_L == Ls[-1])
     cell.average = attempt("<s>(t)", lambda: fits.average(Ls[-1], weights[:, cols]))
     if cell.average is not None and Ls.size >= 2:
@@ -251,14 +256,14 @@ def _fit_cell(fits: StatsFits, cell: CellAnalysis, run_L: np.ndarray, boot: Boot
             cell.problems.extend(p.within(source) for p in res.problems)
     if Ls.size >= 2:
         for attr, quantity, mom in (
-            ("collapse_size", "size", cell.sizes),
-            ("collapse_duration", "duration", cell.durations),
+            ("collapse_size", Quantity.SIZE, cell.sizes),
+            ("collapse_duration", Quantity.DURATION, cell.durations),
         ):
             start = None
             if mom is not None and np.isfinite(mom.tau) and np.isfinite(mom.slope):
                 start = (mom.tau, mom.slope)
 
-            def fit(q: str = quantity, s0: tuple[float, float] | None = start) -> CollapseResult:
+            def fit(q: Quantity = quantity, s0: Start = start) -> CollapseResult:
                 return fits.collapse(q, s0, boot.collapse_boot, boot.seed)
 
             res = attempt(attr, fit)

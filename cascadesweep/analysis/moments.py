@@ -55,10 +55,12 @@ from cascadesweep.analysis.problems import (
     join_codes,
     join_messages,
 )
+from cascadesweep.choices import Quantity, parse_choice
 from cascadesweep.errors import AnalysisError, InputError
 
 __all__ = [
     "DEFAULT_Q",
+    "MomentFit",
     "MomentScalingResult",
     "fit_moment_scaling",
     "fit_moment_sums",
@@ -345,6 +347,42 @@ def _auto_range(
     return float(lo), float(hi)
 
 
+@dataclass(frozen=True)
+class MomentFit:
+    """The options of a moment analysis (:func:`fit_moment_scaling`), parsed once.
+
+    Attributes
+    ----------
+    q
+        Grid of orders (None: :data:`DEFAULT_Q`, 0 to 6 in steps of 0.1).
+    q_range
+        ``(q_min, q_max)`` of the linear fit of ``sigma(q)``, or ``"auto"``.
+    n_boot, seed
+        Bootstrap replicates (when no weights are given) and their seed.
+    quantity
+        :class:`~cascadesweep.choices.Quantity`: names the exponents.
+    min_sizes, min_avalanches
+        Fewest distinct ``L`` allowed; fewest avalanches per size before the
+        result is marked unreliable.
+    sensitivity
+        Also refit on shifted q ranges and without the smallest or largest size.
+    """
+
+    q: Sequence[float] | np.ndarray | None = None
+    q_range: tuple[float, float] | str = "auto"
+    n_boot: int = 200
+    seed: int | None = 0
+    quantity: Quantity = Quantity.SIZE
+    min_sizes: int = 3
+    min_avalanches: int = 10
+    sensitivity: bool = True
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The sorted grid of orders."""
+        return DEFAULT_Q if self.q is None else np.unique(np.asarray(self.q, dtype=np.float64))
+
+
 def fit_moment_scaling(
     samples: np.ndarray,
     L: np.ndarray,
@@ -355,7 +393,7 @@ def fit_moment_scaling(
     n_boot: int = 200,
     seed: int | None = 0,
     weights: np.ndarray | None = None,
-    quantity: str = "size",
+    quantity: Quantity | str = Quantity.SIZE,
     min_sizes: int = 3,
     min_avalanches: int = 10,
     sensitivity: bool = True,
@@ -407,17 +445,17 @@ def fit_moment_scaling(
     AnalysisError
         Fewer than ``min_sizes`` system sizes, or an empty sample.
     """
-    if quantity not in ("size", "duration"):
-        raise InputError(f"quantity must be 'size' or 'duration', got {quantity!r}")
+    qty = parse_choice(Quantity, quantity, "quantity")
+    opts = MomentFit(q, q_range, n_boot, seed, qty, min_sizes, min_avalanches, sensitivity)
     s = as_samples(samples)
     Lv = np.asarray(L, dtype=np.float64).ravel()
     if Lv.shape != s.shape:
         raise InputError(f"L has {Lv.size} entries for {s.size} samples")
     if s.size == 0:
-        raise AnalysisError(f"no avalanches for the {quantity} moment analysis")
+        raise AnalysisError(f"no avalanches for the {opts.quantity} moment analysis")
     if np.any(~np.isfinite(Lv) | (Lv <= 0)):
         raise InputError(f"L must be finite and > 0, found {np.unique(Lv[Lv <= 0])[:3].tolist()}")
-    qs = DEFAULT_Q if q is None else np.unique(np.asarray(q, dtype=np.float64))
+    qs = opts.grid
     run_labels = np.arange(s.size) if runs is None else np.asarray(runs).ravel()
     if run_labels.shape != s.shape:
         raise InputError(f"runs has {run_labels.size} labels for {s.size} samples")
@@ -430,11 +468,7 @@ def fit_moment_scaling(
     per_L, _, _ = run_sums(s, Lv, np.concatenate([qs, 2.0 * qs]))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         n_eff_table = per_L[:, : qs.size] ** 2 / per_L[:, qs.size :]
-    return fit_moment_sums(
-        sums, None, counts, run_L, q=qs, q_range=q_range, n_boot=n_boot, seed=seed,
-        weights=weights, quantity=quantity, min_sizes=min_sizes,
-        min_avalanches=min_avalanches, sensitivity=sensitivity, n_eff=n_eff_table,
-    )  # fmt: skip
+    return fit_moment_sums(sums, None, counts, run_L, opts, weights=weights, n_eff=n_eff_table)
 
 
 def fit_moment_sums(
@@ -442,16 +476,9 @@ def fit_moment_sums(
     sums_2q: np.ndarray | None,
     counts: np.ndarray,
     run_L: np.ndarray,
+    options: MomentFit = MomentFit(),
     *,
-    q: Sequence[float] | np.ndarray | None = None,
-    q_range: tuple[float, float] | str = "auto",
-    n_boot: int = 200,
-    seed: int | None = 0,
     weights: np.ndarray | None = None,
-    quantity: str = "size",
-    min_sizes: int = 3,
-    min_avalanches: int = 10,
-    sensitivity: bool = True,
     n_eff: np.ndarray | None = None,
 ) -> MomentScalingResult:
     """:func:`fit_moment_scaling` from per-run sufficient statistics instead of avalanches.
@@ -461,42 +488,97 @@ def fit_moment_sums(
     sums, sums_2q, counts, run_L
         Per run (rows: sorted run labels): sums of ``s**q`` and ``s**(2q)``, ``(R, Q)``
         (:func:`~cascadesweep.analysis.distributions.run_sums`), avalanches, system size.
-    q, q_range, n_boot, seed, weights, quantity, min_sizes, min_avalanches, sensitivity
-        As in :func:`fit_moment_scaling` (``q``: the grid of the columns).
+    options
+        The analysis's :class:`MomentFit` (``q``: the grid of the columns).
+    weights
+        As in :func:`fit_moment_scaling`.
     n_eff
         ``(len(L), Q)`` ``(sum s^q)**2 / sum s^2q`` per size, in place of ``sums_2q``.
 
     Same runs, seed and per-run sums give :func:`fit_moment_scaling`'s numbers bit for
     bit; only ``n_eff`` (the top of the auto q range) adds per-run sums, to rounding.
     """
-    if quantity not in ("size", "duration"):
-        raise InputError(f"quantity must be 'size' or 'duration', got {quantity!r}")
-    qs = DEFAULT_Q if q is None else np.unique(np.asarray(q, dtype=np.float64))
+    qs = options.grid
     sums = np.asarray(sums, dtype=np.float64)
     counts = np.asarray(counts, dtype=np.float64).ravel()
     run_L = np.asarray(run_L, dtype=np.float64).ravel()
-    if sums.shape != (counts.size, qs.size) or (n_eff is None and sums_2q is None):
+    Ls = _check_sums(sums, counts, run_L, qs, options, n_eff is None and sums_2q is None)
+    n_eff_table = np.asarray(
+        _n_eff(sums, sums_2q, run_L, Ls, qs) if n_eff is None else n_eff, dtype=np.float64
+    )
+    n_av = np.array([int(counts[run_L == x].sum()) for x in Ls])
+    n_runs = np.array([int((run_L == x).sum()) for x in Ls])
+    problems = _sample_problems(Ls, n_av, n_runs, options.min_avalanches)
+    rng = np.random.default_rng(options.seed)
+    if weights is None:
+        weights = bootstrap_weights(run_L, options.n_boot, rng)
+    elif weights.ndim != 2 or weights.shape[1] != counts.size:
+        raise InputError(f"weights must have shape (B, {counts.size}), got {weights.shape}")
+    core = _core(sums, counts, run_L, Ls, weights, qs)
+    n_eff_min = np.where(np.isfinite(n_eff_table), n_eff_table, 0.0).min(axis=0)
+    qr, fit = _fit_q_range(core, qs, options.q_range, n_eff_min)
+    j_top = int(np.flatnonzero(fit["mask"]).max())
+    top_n_eff = n_eff_table[:, j_top]
+    problems += _fit_problems(fit, qr, float(qs[j_top]), top_n_eff, Ls)
+    sens: list[dict[str, Any]] = []
+    slope_sys = tau_sys = float("nan")
+    if options.sensitivity:
+        refits = _Refits(sums, counts, run_L, Ls, weights, qs, options.min_sizes)
+        sens, slope_sys, tau_sys, more = refits.run(core, fit, qr, n_eff_min)
+        problems += more
+    finite = np.isfinite([fit["slope"], fit["tau"], _std(fit["slope_reps"]), _std(fit["tau_reps"])])
+    if not np.all(finite):
+        problems.append(Problem.of(ProblemCode.NON_FINITE, "non-finite exponent or error"))
+    res = _result(options, core, fit, qr, Ls, n_av, n_runs, problems, top_n_eff)
+    res.slope_sys, res.tau_sys, res.sensitivity = float(slope_sys), float(tau_sys), sens
+    return with_window_systematic(res) if options.sensitivity else res  # analysis/effective.py
+
+
+def _check_sums(
+    sums: np.ndarray,
+    counts: np.ndarray,
+    run_L: np.ndarray,
+    qs: np.ndarray,
+    options: MomentFit,
+    no_second_sums: bool,
+) -> np.ndarray:
+    """The shapes and sizes a moment analysis needs; returns the distinct sizes."""
+    if sums.shape != (counts.size, qs.size) or no_second_sums:
         raise InputError(f"sums must have shape ({counts.size}, {qs.size}), got {sums.shape}")
     if run_L.shape != counts.shape:
         raise InputError(f"run_L has {run_L.size} entries for {counts.size} runs")
     if counts.sum() == 0:
-        raise AnalysisError(f"no avalanches for the {quantity} moment analysis")
+        raise AnalysisError(f"no avalanches for the {options.quantity} moment analysis")
     if qs.size < 3 or np.any(~np.isfinite(qs)):
-        raise InputError(f"q grid needs at least 3 finite orders, got {np.asarray(q).tolist()}")
-    Ls = np.unique(run_L)
-    if Ls.size < min_sizes:
-        raise AnalysisError(
-            f"moment analysis needs at least {min_sizes} system sizes, got {Ls.size}: {Ls.tolist()}"
+        raise InputError(
+            f"q grid needs at least 3 finite orders, got {np.asarray(options.q).tolist()}"
         )
-    if n_eff is None:  # effective avalanches behind each moment, per size
-        both = np.hstack([sums, np.asarray(sums_2q, dtype=np.float64)])
-        per_L = np.array([both[run_L == x].sum(axis=0) for x in Ls])
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            n_eff = per_L[:, : qs.size] ** 2 / per_L[:, qs.size :]
-    n_eff_table = np.asarray(n_eff, dtype=np.float64)
-    problems: list[Problem] = []
-    n_av = np.array([int(counts[run_L == x].sum()) for x in Ls])
-    n_runs = np.array([int((run_L == x).sum()) for x in Ls])
+    Ls = np.unique(run_L)
+    if Ls.size < options.min_sizes:
+        raise AnalysisError(
+            f"moment analysis needs at least {options.min_sizes} system sizes, got {Ls.size}: "
+            f"{Ls.tolist()}"
+        )
+    return Ls
+
+
+def _n_eff(
+    sums: np.ndarray, sums_2q: np.ndarray | None, run_L: np.ndarray, Ls: np.ndarray, qs: np.ndarray
+) -> np.ndarray:
+    """Effective avalanches behind each moment, per size: ``(sum s^q)**2 / sum s^2q``."""
+    if sums_2q is None:
+        raise InputError("the moment analysis needs sums_2q or n_eff")
+    both = np.hstack([sums, np.asarray(sums_2q, dtype=np.float64)])
+    per_L = np.array([both[run_L == x].sum(axis=0) for x in Ls])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return per_L[:, : qs.size] ** 2 / per_L[:, qs.size :]
+
+
+def _sample_problems(
+    Ls: np.ndarray, n_av: np.ndarray, n_runs: np.ndarray, min_avalanches: int
+) -> list[Problem]:
+    """Too few avalanches, or a single run, at some size."""
+    problems = []
     if np.any(n_av < min_avalanches):
         problems.append(
             Problem.of(
@@ -511,18 +593,17 @@ def fit_moment_sums(
                 f"a single run at L={Ls[n_runs < 2].tolist()}: no bootstrap error",
             )
         )
-    rng = np.random.default_rng(seed)
-    if weights is None:
-        weights = bootstrap_weights(run_L, n_boot, rng)
-    elif weights.ndim != 2 or weights.shape[1] != counts.size:
-        raise InputError(f"weights must have shape (B, {counts.size}), got {weights.shape}")
-    core = _core(sums, counts, run_L, Ls, weights, qs)
-    n_eff_min = np.where(np.isfinite(n_eff_table), n_eff_table, 0.0).min(axis=0)
+    return problems
+
+
+def _fit_q_range(
+    core: Any, qs: np.ndarray, q_range: tuple[float, float] | str, n_eff_min: np.ndarray
+) -> tuple[tuple[float, float], dict[str, Any]]:
+    """The fitted q range (given, or automatic under the n_eff caps) and the fit on it."""
     ok = n_eff_min >= _MIN_NEFF
     q_cap = float(qs[ok].max()) if ok.any() else float(qs.min())
     ok_hard = n_eff_min >= _MIN_NEFF_REFIT
     q_cap_hard = float(qs[ok_hard].max()) if ok_hard.any() else float(qs.min())
-
     if isinstance(q_range, str):
         if q_range != "auto":
             raise InputError(f"q_range must be (q_min, q_max) or 'auto', got {q_range!r}")
@@ -536,8 +617,14 @@ def fit_moment_sums(
     fit = _fit_range(core, qr, curvature_range)
     if fit["n_q"] < 3:
         raise InputError(f"q_range {qr} holds {fit['n_q']} grid orders; at least 3 needed")
-    j_top = int(np.flatnonzero(fit["mask"]).max())
-    q_top, n_eff = float(qs[j_top]), n_eff_table[:, j_top]
+    return qr, fit
+
+
+def _fit_problems(
+    fit: dict[str, Any], qr: tuple[float, float], q_top: float, n_eff: np.ndarray, Ls: np.ndarray
+) -> list[Problem]:
+    """What the fit on ``qr`` says is wrong: sparse top moment, no slope, near tau, curvature."""
+    problems = []
     if np.any(~(n_eff >= _MIN_NEFF_REFIT)):
         problems.append(
             Problem.of(
@@ -549,7 +636,6 @@ def fit_moment_sums(
             )
         )
     slope, tau = fit["slope"], fit["tau"]
-    slope_err, tau_err = _std(fit["slope_reps"]), _std(fit["tau_reps"])
     if not slope > 0:
         problems.append(
             Problem.of(
@@ -577,13 +663,54 @@ def fit_moment_sums(
                 f"z={fit['linearity_z']:.1f}): corrections to scaling, or multiscaling",
             )
         )
+    return problems
 
-    sens: list[dict[str, Any]] = []
-    slope_sys = tau_sys = float("nan")
-    if sensitivity:
+
+@dataclass(frozen=True)
+class _Refits:
+    """The sensitivity refits of a moment analysis: shifted q ranges, one size left out."""
+
+    sums: np.ndarray
+    counts: np.ndarray
+    run_L: np.ndarray
+    Ls: np.ndarray
+    weights: np.ndarray
+    qs: np.ndarray
+    min_sizes: int
+
+    def run(
+        self, core: Any, fit: dict[str, Any], qr: tuple[float, float], n_eff_min: np.ndarray
+    ) -> tuple[list[dict[str, Any]], float, float, list[Problem]]:
+        """The refits, the systematic errors of slope and tau, and the problem they may raise."""
+        slope, tau = fit["slope"], fit["tau"]
+        sens = self._shifted(core, qr, tau, n_eff_min) + self._dropped(qr)
+        slope_sys = tau_sys = float("nan")
+        finite_sens = [d for d in sens if np.isfinite(d["slope"]) and np.isfinite(d["tau"])]
+        if finite_sens:
+            slope_sys = max(abs(d["slope"] - slope) for d in finite_sens)
+            tau_sys = max(abs(d["tau"] - tau) for d in finite_sens)
+        slope_err, tau_err = _std(fit["slope_reps"]), _std(fit["tau_reps"])
+        problems = []
+        if np.isfinite(slope_sys) and np.isfinite(slope_err) and np.isfinite(tau_err):
+            if slope_sys > 3 * max(slope_err, 1e-12) or tau_sys > 3 * max(tau_err, 1e-12):
+                problems.append(
+                    Problem.of(
+                        ProblemCode.SYSTEMATIC_EXCEEDS_STATISTICAL,
+                        f"exponents move by up to {slope_sys:.3g} (slope) / {tau_sys:.3g} (tau) "
+                        "with the q range or the smallest or largest L: the systematic errors "
+                        "exceed three statistical ones",
+                    )
+                )
+        return sens, slope_sys, tau_sys, problems
+
+    def _shifted(
+        self, core: Any, qr: tuple[float, float], tau: float, n_eff_min: np.ndarray
+    ) -> list[dict[str, Any]]:
+        qs = self.qs
         ok_refit = n_eff_min >= _MIN_NEFF_REFIT
         q_top_refit = float(qs[ok_refit].max()) if ok_refit.any() else float(qs.max())
         floor = max(float(qs.min()), tau - 1.0 + 0.5 if np.isfinite(tau) else float(qs.min()))
+        sens = []
         for change, dlo, dhi in (
             ("q_min-", -_SHIFT_LO, 0.0),
             ("q_min+", _SHIFT_LO, 0.0),
@@ -597,13 +724,24 @@ def fit_moment_sums(
                 continue
             f2 = _fit_range(core, alt)
             if f2["n_q"] >= 3:
-                d = {"change": change, "q_range": alt, "L": Ls.tolist()}
+                d = {"change": change, "q_range": alt, "L": self.Ls.tolist()}
                 sens.append(d | {"slope": f2["slope"], "tau": f2["tau"]})
-        if Ls.size > min_sizes:
+        return sens
+
+    def _dropped(self, qr: tuple[float, float]) -> list[dict[str, Any]]:
+        Ls, sens = self.Ls, []
+        if Ls.size > self.min_sizes:
             for change, drop in (("drop_smallest_L", Ls[0]), ("drop_largest_L", Ls[-1])):
-                keep = run_L != drop
+                keep = self.run_L != drop
                 kept = Ls[Ls != drop]
-                core2 = _core(sums[keep], counts[keep], run_L[keep], kept, weights[:, keep], qs)
+                core2 = _core(
+                    self.sums[keep],
+                    self.counts[keep],
+                    self.run_L[keep],
+                    kept,
+                    self.weights[:, keep],
+                    self.qs,
+                )
                 f2 = _fit_range(core2, qr)
                 sens.append(
                     {
@@ -614,40 +752,39 @@ def fit_moment_sums(
                         "tau": f2["tau"],
                     }
                 )
-        finite_sens = [d for d in sens if np.isfinite(d["slope"]) and np.isfinite(d["tau"])]
-        if finite_sens:
-            slope_sys = max(abs(d["slope"] - slope) for d in finite_sens)
-            tau_sys = max(abs(d["tau"] - tau) for d in finite_sens)
-        if np.isfinite(slope_sys) and np.isfinite(slope_err) and np.isfinite(tau_err):
-            if slope_sys > 3 * max(slope_err, 1e-12) or tau_sys > 3 * max(tau_err, 1e-12):
-                problems.append(
-                    Problem.of(
-                        ProblemCode.SYSTEMATIC_EXCEEDS_STATISTICAL,
-                        f"exponents move by up to {slope_sys:.3g} (slope) / {tau_sys:.3g} (tau) "
-                        "with the q range or the smallest or largest L: the systematic errors "
-                        "exceed three statistical ones",
-                    )
-                )
+        return sens
 
+
+def _result(
+    options: MomentFit,
+    core: Any,
+    fit: dict[str, Any],
+    qr: tuple[float, float],
+    Ls: np.ndarray,
+    n_av: np.ndarray,
+    n_runs: np.ndarray,
+    problems: list[Problem],
+    n_eff: np.ndarray,
+) -> MomentScalingResult:
+    """The result of the fit on ``qr`` (no refits yet: ``*_sys`` NaN, no sensitivity)."""
+    slope, tau = fit["slope"], fit["tau"]
+    slope_err, tau_err = _std(fit["slope_reps"]), _std(fit["tau_reps"])
     finite = np.isfinite([slope, tau, slope_err, tau_err])
-    if not np.all(finite):
-        problems.append(Problem.of(ProblemCode.NON_FINITE, "non-finite exponent or error"))
     scale_free = bool(
         np.all(finite)
         and slope > max(_Z_FLAG * slope_err, _MIN_EFFECT)
         and tau - 1.0 > max(_Z_FLAG * tau_err, _MIN_EFFECT)
         and not fit["sigma_curved"]
     )
-    reliable = is_reliable(problems)
-    res = MomentScalingResult(
-        quantity=quantity,
+    return MomentScalingResult(
+        quantity=options.quantity.value,
         L=Ls,
         n_avalanches=n_av,
         n_runs=n_runs,
-        q=qs,
+        q=options.grid,
         log_moments=core.log_m,
         sigma=core.sigma,
-        sigma_err=np.array([_std(core.sigma_reps[:, j]) for j in range(qs.size)]),
+        sigma_err=np.array([_std(core.sigma_reps[:, j]) for j in range(options.grid.size)]),
         q_range=qr,
         slope=slope,
         slope_err=slope_err,
@@ -659,10 +796,10 @@ def fit_moment_sums(
         linearity_z=fit["linearity_z"],
         sigma_curved=fit["sigma_curved"],
         scale_free=scale_free,
-        slope_sys=float(slope_sys),
-        tau_sys=float(tau_sys),
-        sensitivity=sens,
-        reliable=reliable,
+        slope_sys=float("nan"),
+        tau_sys=float("nan"),
+        sensitivity=[],
+        reliable=is_reliable(problems),
         problems=problems,
         replicates={
             "slope": fit["slope_reps"],
@@ -672,7 +809,6 @@ def fit_moment_sums(
         },
         n_eff=n_eff,
     )
-    return with_window_systematic(res) if sensitivity else res  # analysis/effective.py
 
 
 def moment_analysis(
