@@ -30,7 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from cascadesweep.analysis.collapse import CollapseResult, collapse_counts, collapse_points
+from cascadesweep.analysis.collapse import (
+    CollapseFit,
+    CollapseResult,
+    collapse_counts,
+    collapse_points,
+)
 from cascadesweep.analysis.moments import DEFAULT_Q, MomentFit, MomentScalingResult, fit_moment_sums
 from cascadesweep.analysis.run_stats import HIST_POINTS, RunAnswer, RunQuery, RunStats
 from cascadesweep.analysis.scaling import (
@@ -273,7 +278,7 @@ class StatsFits:
                     "labels": np.array([st.key for st in mine]),
                 }
             )
-        return collapse_counts(curves, Ls, convention="size", start=start, n_boot=n_boot, seed=seed)
+        return collapse_counts(curves, Ls, CollapseFit(start=start, n_boot=n_boot, seed=seed))
 
 
 def pooled_hist(stats: Sequence[RunStats], quantity: str) -> np.ndarray:

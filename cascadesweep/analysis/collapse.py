@@ -43,7 +43,7 @@ jointly, so curves keep their correlations.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,9 +65,11 @@ from cascadesweep.analysis.problems import (
     join_codes,
     join_messages,
 )
+from cascadesweep.choices import Convention, parse_choice
 from cascadesweep.errors import AnalysisError, InputError
 
 __all__ = [
+    "CollapseFit",
     "CollapseResult",
     "collapse_ccdfs",
     "collapse_counts",
@@ -77,7 +79,11 @@ __all__ = [
 ]
 
 GOOD_QUALITY = 3.0
-_CONVENTIONS = {"size": ("D", 1.0), "threshold": ("sigma", -1.0), "generic": ("c", 1.0)}
+_CONVENTIONS = {
+    Convention.SIZE: ("D", 1.0),
+    Convention.THRESHOLD: ("sigma", -1.0),
+    Convention.GENERIC: ("c", 1.0),
+}
 _PENALTY = 1e6
 
 
@@ -389,12 +395,49 @@ def _guess(cv: _Curves, data: list[dict[str, Any]]) -> tuple[float, float]:
     return float(min(max(1.0 - slope, 1.05), 4.0)), c0
 
 
+@dataclass(frozen=True)
+class CollapseFit:
+    """The options of a collapse fit, parsed once (:func:`collapse_ccdfs`, :func:`collapse_counts`).
+
+    Attributes
+    ----------
+    convention
+        :class:`~cascadesweep.choices.Convention` of the cut-off's sign.
+    start
+        ``(tau, exponent)`` to add to the multistart (in the convention's sign).
+    tau_bounds
+        Range searched for ``tau``.
+    spline_order, n_interp
+        The paper's objective: spline order and number of interpolation points.
+    n_boot, seed
+        Bootstrap replicates (0: no errors) and their seed.
+    min_overlap
+        Fewest decades of common ``X`` range for a trusted collapse.
+    """
+
+    convention: Convention = Convention.SIZE
+    start: tuple[float, float] | None = None
+    tau_bounds: tuple[float, float] = (0.0, 5.0)
+    spline_order: int = 2
+    n_interp: int = 10
+    n_boot: int = 100
+    seed: int | None = 0
+    min_overlap: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.spline_order < 1 or self.n_interp < 2:
+            raise InputError(
+                f"need spline_order >= 1 and n_interp >= 2, got {self.spline_order}, "
+                f"{self.n_interp}"
+            )
+
+
 def collapse_ccdfs(
     curves: Sequence[np.ndarray],
     control: Sequence[float] | np.ndarray,
     runs: Sequence[np.ndarray] | None = None,
     *,
-    convention: str = "size",
+    convention: Convention | str = Convention.SIZE,
     start: tuple[float, float] | None = None,
     tau_bounds: tuple[float, float] = (0.0, 5.0),
     n_points: int = 40,
@@ -446,32 +489,16 @@ def collapse_ccdfs(
     AnalysisError
         Fewer than 2 usable curves, or a curve too small or degenerate.
     """
-    if convention not in _CONVENTIONS:
-        raise InputError(f"convention must be one of {sorted(_CONVENTIONS)}, got {convention!r}")
-    if spline_order < 1 or n_interp < 2:
-        raise InputError(
-            f"need spline_order >= 1 and n_interp >= 2, got {spline_order}, {n_interp}"
-        )
+    conv = parse_choice(Convention, convention, "convention")
+    fit = CollapseFit(conv, start, tau_bounds, spline_order, n_interp, n_boot, seed, min_overlap)
     lam, data, labels, sig = _prepare(curves, np.asarray(control), runs, n_points, min_tail, x_min)
-    return _collapse(
-        lam, data, labels, sig, convention=convention, start=start, tau_bounds=tau_bounds,
-        spline_order=spline_order, n_interp=n_interp, n_boot=n_boot, seed=seed,
-        min_overlap=min_overlap,
-    )  # fmt: skip
+    return _collapse(lam, data, labels, sig, fit)
 
 
 def collapse_counts(
     curves: Sequence[dict[str, Any]],
     control: Sequence[float] | np.ndarray,
-    *,
-    convention: str = "size",
-    start: tuple[float, float] | None = None,
-    tau_bounds: tuple[float, float] = (0.0, 5.0),
-    spline_order: int = 2,
-    n_interp: int = 10,
-    n_boot: int = 100,
-    seed: int | None = 0,
-    min_overlap: float = 0.5,
+    fit: CollapseFit = CollapseFit(),
 ) -> CollapseResult:
     """:func:`collapse_ccdfs` from per-run counts at each curve's points.
 
@@ -481,26 +508,25 @@ def collapse_counts(
         Per control value: ``x`` (the points, :func:`collapse_points`),
         ``above`` ``(R_i, X_i)`` per run the samples ``>= x``, ``counts``
         ``(R_i,)`` per run the samples, ``labels`` ``(R_i,)`` the run labels, sorted.
-    control, convention, start, tau_bounds, spline_order, n_interp, n_boot, seed, min_overlap
+    control
         As in :func:`collapse_ccdfs`.
+    fit
+        The fit's options (:class:`CollapseFit`: those of :func:`collapse_ccdfs`).
 
     Notes
     -----
     The same counts give :func:`collapse_ccdfs`'s numbers bit for bit (same
     strata, same bootstrap draws).
     """
-    if convention not in _CONVENTIONS:
-        raise InputError(f"convention must be one of {sorted(_CONVENTIONS)}, got {convention!r}")
     lam = np.asarray(control, dtype=np.float64).ravel()
     if len(curves) != lam.size or len(curves) < 2:
         raise InputError(f"a collapse needs at least 2 curves, one per control value: {lam}")
     data = [dict(c) for c in curves]
     labels, sig = _strata(data)
-    return _collapse(
-        lam, data, labels, sig, convention=convention, start=start, tau_bounds=tau_bounds,
-        spline_order=spline_order, n_interp=n_interp, n_boot=n_boot, seed=seed,
-        min_overlap=min_overlap,
-    )  # fmt: skip
+    return _collapse(lam, data, labels, sig, fit)
+
+
+Objective = Callable[..., float]
 
 
 def _collapse(
@@ -508,125 +534,29 @@ def _collapse(
     data: list[dict[str, Any]],
     labels: np.ndarray,
     sig: np.ndarray,
-    *,
-    convention: str,
-    start: tuple[float, float] | None,
-    tau_bounds: tuple[float, float],
-    spline_order: int,
-    n_interp: int,
-    n_boot: int,
-    seed: int | None,
-    min_overlap: float,
+    fit: CollapseFit,
 ) -> CollapseResult:
-    name, sign = _CONVENTIONS[convention]
+    """The collapse of the curves ``data`` at the control values ``lam`` (runs: ``labels``,
+    strata ``sig``): multistart, problems, bootstrap errors, leave-one-curve-out systematics."""
+    name, sign = _CONVENTIONS[fit.convention]
     cv = _curves_from(lam, data, None)
-    tspan = (tau_bounds[0], tau_bounds[1])
-    cspan = (-20.0, 20.0)
-    bounds = (tspan, cspan)
+    bounds = ((fit.tau_bounds[0], fit.tau_bounds[1]), (-20.0, 20.0))
 
     def obj(t: float, c: float, cvs: _Curves = cv) -> float:
-        return collapse_objective(cvs, t, c, spline_order, n_interp)
+        return collapse_objective(cvs, t, c, fit.spline_order, fit.n_interp)
 
-    tau0, c0 = _guess(cv, data)
-    starts_in = [(tau0 + dt, c0 * f) for dt in (-0.3, 0.0, 0.3) for f in (0.7, 1.0, 1.4)]
-    if start is not None:
-        starts_in.insert(0, (float(start[0]), sign * float(start[1])))
-    starts = []
-    best: tuple[np.ndarray, float] | None = None
-    for s0 in starts_in:
-        if not tspan[0] <= s0[0] <= tspan[1]:
-            continue
-        x, f = _minimise(obj, s0, bounds)
-        starts.append(
-            {"tau0": s0[0], "c0": s0[1], "tau": float(x[0]), "c": float(x[1]), "objective": f}
-        )
-        if best is None or f < best[1]:
-            best = (x, f)
-    if best is None:
-        raise InputError(f"no start inside tau_bounds {tau_bounds}")
-    (tau, c), fbest = (float(best[0][0]), float(best[0][1])), best[1]
+    starts, (tau, c), fbest = _multistart(cv, data, fit, obj, bounds, sign)
     quality = collapse_quality(cv, tau, c)
     qx, _ = _minimise(lambda t, cc: collapse_quality(cv, t, cc), (tau, c), bounds)
     X, _ = _rescale(cv, tau, c)
     lo, hi = _overlap(X)
-
-    problems: list[Problem] = []
-    if fbest >= _PENALTY:
-        problems.append(
-            Problem.of(ProblemCode.NO_OVERLAP, "no exponents give overlapping rescaled curves")
-        )
-    if hi - lo < min_overlap:
-        problems.append(
-            Problem.of(
-                ProblemCode.SMALL_OVERLAP,
-                f"common X range {hi - lo:.2f} decades < min_overlap={min_overlap}",
-            )
-        )
-    near = [
-        d
-        for d in starts
-        if d["objective"] <= fbest * 1.05 + 1e-15
-        and (abs(d["tau"] - tau) > 0.05 or abs(d["c"] - c) > 0.05 * max(1.0, abs(c)))
-    ]
-    if near:
-        problems.append(
-            Problem.of(
-                ProblemCode.AMBIGUOUS_OPTIMUM,
-                f"{len(near)} other starts reach an equally good collapse elsewhere",
-            )
-        )
     good = bool(quality <= GOOD_QUALITY)
-    if not good:
-        problems.append(
-            Problem.of(
-                ProblemCode.POOR_COLLAPSE,
-                f"normalised quality {quality:.2f} > {GOOD_QUALITY}: curves do not collapse",
-            )
-        )
-
-    reps_tau, reps_c = np.full(0, np.nan), np.full(0, np.nan)
-    if n_boot > 0:
-        rng = np.random.default_rng(seed)
-        w_all = bootstrap_weights(sig, n_boot, rng)
-        reps_tau, reps_c = np.full(n_boot, np.nan), np.full(n_boot, np.nan)
-        pos = [np.searchsorted(labels, d["labels"]) for d in data]
-        for b in range(n_boot):
-            cvb = _curves_from(lam, data, [w_all[b, p] for p in pos])
-            if any(lx.size < 3 for lx in cvb.logx):
-                continue
-            xb, fb = _minimise(lambda t, cc, cvs=cvb: obj(t, cc, cvs), (tau, c), bounds)
-            if fb < _PENALTY:
-                reps_tau[b], reps_c[b] = xb
-        n_ok = int(np.isfinite(reps_tau).sum())
-        if n_ok < 0.9 * n_boot:
-            problems.append(
-                Problem.of(
-                    ProblemCode.FEW_BOOTSTRAP_FITS,
-                    f"only {n_ok} of {n_boot} bootstrap fits succeeded",
-                )
-            )
-        if labels.size < 2 * len(np.unique(sig)):
-            problems.append(
-                Problem.of(
-                    ProblemCode.FEW_RUNS_PER_CURVE,
-                    "fewer than 2 runs per curve: bootstrap errors unreliable",
-                )
-            )
+    problems = _optimum_problems(starts, (tau, c), fbest, hi - lo, quality, fit.min_overlap)
+    reps_tau, reps_c, more = _bootstrap(lam, data, labels, sig, fit, obj, bounds, (tau, c))
+    problems += more
     tau_err = float(np.nanstd(reps_tau, ddof=1)) if np.isfinite(reps_tau).sum() > 1 else np.nan
     c_err = float(np.nanstd(reps_c, ddof=1)) if np.isfinite(reps_c).sum() > 1 else np.nan
-    # systematic: refits without the curve of the smallest / the largest control value
-    tau_sys = c_sys = float("nan")
-    if lam.size >= 3:
-        order = np.argsort(lam)
-        moves = []
-        for keep in (order[1:], order[:-1]):
-            cvk = _curves_from(lam[keep], [data[i] for i in keep], None)
-            xk, fk = _minimise(lambda t, cc, cvs=cvk: obj(t, cc, cvs), (tau, c), bounds)
-            if fk < _PENALTY:
-                moves.append((abs(float(xk[0]) - tau), abs(float(xk[1]) - c)))
-        if moves:
-            tau_sys = max(m[0] for m in moves)
-            c_sys = max(m[1] for m in moves)
+    tau_sys, c_sys = _leave_one_out(lam, data, obj, bounds, (tau, c))
     if not np.isfinite(tau_err):
         problems.append(Problem.of(ProblemCode.NO_BOOTSTRAP_ERROR, "no bootstrap errors"))
     reliable = is_reliable(problems)  # a poor collapse (not good) is unreliable too
@@ -635,7 +565,7 @@ def _collapse(
         for lx, lp, dl in zip(cv.logx, cv.logp, cv.dlogp, strict=True)
     ]
     return CollapseResult(
-        convention=convention,
+        convention=fit.convention.value,
         exponent_name=name,
         control=lam,
         tau=tau,
@@ -657,3 +587,147 @@ def _collapse(
         problems=problems,
         replicates={"tau": reps_tau, "c": reps_c},
     )
+
+
+def _multistart(
+    cv: _Curves,
+    data: list[dict[str, Any]],
+    fit: CollapseFit,
+    obj: Objective,
+    bounds: tuple[tuple[float, float], ...],
+    sign: float,
+) -> tuple[list[dict[str, float]], tuple[float, float], float]:
+    """Every start's optimum, the best ``(tau, c)`` and its objective."""
+    tspan = bounds[0]
+    tau0, c0 = _guess(cv, data)
+    starts_in = [(tau0 + dt, c0 * f) for dt in (-0.3, 0.0, 0.3) for f in (0.7, 1.0, 1.4)]
+    if fit.start is not None:
+        starts_in.insert(0, (float(fit.start[0]), sign * float(fit.start[1])))
+    starts = []
+    best: tuple[np.ndarray, float] | None = None
+    for s0 in starts_in:
+        if not tspan[0] <= s0[0] <= tspan[1]:
+            continue
+        x, f = _minimise(obj, s0, bounds)
+        starts.append(
+            {"tau0": s0[0], "c0": s0[1], "tau": float(x[0]), "c": float(x[1]), "objective": f}
+        )
+        if best is None or f < best[1]:
+            best = (x, f)
+    if best is None:
+        raise InputError(f"no start inside tau_bounds {fit.tau_bounds}")
+    return starts, (float(best[0][0]), float(best[0][1])), best[1]
+
+
+def _optimum_problems(
+    starts: list[dict[str, float]],
+    optimum: tuple[float, float],
+    fbest: float,
+    overlap: float,
+    quality: float,
+    min_overlap: float,
+) -> list[Problem]:
+    """No or small overlap, an ambiguous optimum, a poor collapse."""
+    tau, c = optimum
+    problems: list[Problem] = []
+    if fbest >= _PENALTY:
+        problems.append(
+            Problem.of(ProblemCode.NO_OVERLAP, "no exponents give overlapping rescaled curves")
+        )
+    if overlap < min_overlap:
+        problems.append(
+            Problem.of(
+                ProblemCode.SMALL_OVERLAP,
+                f"common X range {overlap:.2f} decades < min_overlap={min_overlap}",
+            )
+        )
+    near = [
+        d
+        for d in starts
+        if d["objective"] <= fbest * 1.05 + 1e-15
+        and (abs(d["tau"] - tau) > 0.05 or abs(d["c"] - c) > 0.05 * max(1.0, abs(c)))
+    ]
+    if near:
+        problems.append(
+            Problem.of(
+                ProblemCode.AMBIGUOUS_OPTIMUM,
+                f"{len(near)} other starts reach an equally good collapse elsewhere",
+            )
+        )
+    if not quality <= GOOD_QUALITY:
+        problems.append(
+            Problem.of(
+                ProblemCode.POOR_COLLAPSE,
+                f"normalised quality {quality:.2f} > {GOOD_QUALITY}: curves do not collapse",
+            )
+        )
+    return problems
+
+
+def _bootstrap(
+    lam: np.ndarray,
+    data: list[dict[str, Any]],
+    labels: np.ndarray,
+    sig: np.ndarray,
+    fit: CollapseFit,
+    obj: Objective,
+    bounds: tuple[tuple[float, float], ...],
+    optimum: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray, list[Problem]]:
+    """Replicates of ``(tau, c)`` over runs (stratified by ``sig``) and their problems."""
+    n_boot = fit.n_boot
+    reps_tau, reps_c = np.full(0, np.nan), np.full(0, np.nan)
+    problems: list[Problem] = []
+    if n_boot <= 0:
+        return reps_tau, reps_c, problems
+    rng = np.random.default_rng(fit.seed)
+    w_all = bootstrap_weights(sig, n_boot, rng)
+    reps_tau, reps_c = np.full(n_boot, np.nan), np.full(n_boot, np.nan)
+    pos = [np.searchsorted(labels, d["labels"]) for d in data]
+    for b in range(n_boot):
+        cvb = _curves_from(lam, data, [w_all[b, p] for p in pos])
+        if any(lx.size < 3 for lx in cvb.logx):
+            continue
+        xb, fb = _minimise(lambda t, cc, cvs=cvb: obj(t, cc, cvs), optimum, bounds)
+        if fb < _PENALTY:
+            reps_tau[b], reps_c[b] = xb
+    n_ok = int(np.isfinite(reps_tau).sum())
+    if n_ok < 0.9 * n_boot:
+        problems.append(
+            Problem.of(
+                ProblemCode.FEW_BOOTSTRAP_FITS,
+                f"only {n_ok} of {n_boot} bootstrap fits succeeded",
+            )
+        )
+    if labels.size < 2 * len(np.unique(sig)):
+        problems.append(
+            Problem.of(
+                ProblemCode.FEW_RUNS_PER_CURVE,
+                "fewer than 2 runs per curve: bootstrap errors unreliable",
+            )
+        )
+    return reps_tau, reps_c, problems
+
+
+def _leave_one_out(
+    lam: np.ndarray,
+    data: list[dict[str, Any]],
+    obj: Objective,
+    bounds: tuple[tuple[float, float], ...],
+    optimum: tuple[float, float],
+) -> tuple[float, float]:
+    """Systematic errors: refits without the curve of the smallest / the largest control value."""
+    tau, c = optimum
+    tau_sys = c_sys = float("nan")
+    if lam.size >= 3:
+        order = np.argsort(lam)
+        moves = []
+        for keep in (order[1:], order[:-1]):
+            cvk = _curves_from(lam[keep], [data[i] for i in keep], None)
+            xk, fk = _minimise(lambda t, cc, cvs=cvk: obj(t, cc, cvs), optimum, bounds)
+            if fk < _PENALTY:
+                moves.append((abs(float(xk[0]) - tau), abs(float(xk[1]) - c)))
+        if moves:
+            tau_sys = max(m[0] for m in moves)
+            c_sys = max(m[1] for m in moves)
+    return tau_sys, c_sys
