@@ -48,7 +48,6 @@ from cascadesweep.analysis.selection import (
     Selection,
     SelectionError,
     choose_window,
-    parse_selection,
 )
 from cascadesweep.choices import Quantity
 from cascadesweep.errors import AnalysisError
@@ -81,7 +80,7 @@ def _keep(s: Mapping[str, Any], L_values: Any, eta_values: Any, variant: str | N
 def selection_windows(
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
-    selection: Selection | str,
+    selection: Selection,
     window: int | str | None,
     *,
     L_values: Sequence[float] | None = None,
@@ -111,7 +110,7 @@ def selection_windows(
         variant, no perturbation, window outside the period);
         :class:`NoSummaryHistograms` when the summaries cannot give the windows.
     """
-    sel = parse_selection(selection)
+    sel = selection
     chosen = {}  # (key, rule) -> (summary, index of the rule)
     for key in sorted(summaries):
         s = summaries[key]

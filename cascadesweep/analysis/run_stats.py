@@ -37,7 +37,7 @@ import xarray as xr
 from cascadesweep.analysis.definitions import AvalancheDefinition, redefine_avalanches
 from cascadesweep.analysis.distributions import as_samples, run_sums
 from cascadesweep.analysis.moments import DEFAULT_Q
-from cascadesweep.analysis.selection import Selection, parse_selection, select
+from cascadesweep.analysis.selection import Selection, select
 from cascadesweep.errors import InputError
 
 __all__ = [
@@ -237,7 +237,7 @@ def samples_run_stats(
 def compute_run_stats(
     ds: xr.Dataset,
     rules: list[str] | tuple[str, ...],
-    selection: Selection | str = Selection.ALL,
+    selection: Selection = Selection.ALL,
     windows: dict[str, int | None] | None = None,
     definition: AvalancheDefinition | None = None,
 ) -> list[RunStats]:
@@ -251,8 +251,8 @@ def compute_run_stats(
     rules
         The rule labels to reduce (absent rules give empty statistics).
     selection
-        ``all``, ``induced``, ``first`` or ``response``
-        (:func:`cascadesweep.analysis.selection.select`).
+        :class:`~cascadesweep.params.Selection`: ``all``, ``induced``, ``first``
+        or ``response`` (:func:`cascadesweep.analysis.selection.select`).
     windows
         Per rule, the window W in frames (chosen for the rule's cell across runs);
         None for a rule whose cell has no induced response (nothing selected).
@@ -262,7 +262,7 @@ def compute_run_stats(
         the run's avalanches are redefined before the selection
         (:func:`~cascadesweep.analysis.definitions.redefine_avalanches`).
     """
-    sel = parse_selection(selection)
+    sel = selection
     d = definition or AvalancheDefinition()
     ds = redefine_avalanches(ds, d)
     windows = windows or {}

@@ -41,7 +41,7 @@ import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,8 +51,12 @@ from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
+from cascadesweep.jobs.views import RunsView, SweepView
 from cascadesweep.locations import is_url
 from cascadesweep.sweep.plan import short_run_name
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.config import SweepConfig
 
 __all__ = [
     "ROLE_AGGREGATE",
@@ -265,7 +269,7 @@ def reasons(cell: CellAnalysis) -> list[tuple[str, str]]:
 
 
 def _track(
-    cfg: Any, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
+    cfg: SweepConfig, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
 ) -> dict[str, str]:
     from cascadesweep.sweep import tracking as tr
 
@@ -338,8 +342,8 @@ def _track(
 
 
 def _aggregate_catalogue(
-    cfg: Any,
-    store: Any,
+    cfg: SweepView,
+    store: RunsView,
     rules: list[str],
     sel: Selection,
     win: int | str | None,
@@ -373,7 +377,7 @@ def _aggregate_catalogue(
 
 
 def run_aggregate(
-    cfg: Any,
+    cfg: SweepConfig,
     *,
     n_boot: int = 200,
     collapse_boot: int = 50,

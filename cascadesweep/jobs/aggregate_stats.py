@@ -16,7 +16,7 @@ goes through the same steps.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
@@ -31,14 +31,18 @@ from cascadesweep.analysis.selection import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
+from cascadesweep.jobs.views import SweepView
 from cascadesweep.messages import with_progress
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.store import RunStore
 
 __all__ = ["aggregate_store"]
 
 
 def aggregate_store(
-    cfg: Any,
-    store: Any,
+    cfg: SweepView,
+    store: RunStore,
     rules: list[str],
     sel: Selection,
     win: int | str | None,
@@ -93,7 +97,7 @@ def aggregate_store(
         for key, rule in windows:
             keys_rules.setdefault(key, []).append(rule)
         collection = collect_run_stats(
-            store.url, store.storage_options, keys_rules, sel.value, windows, client, definition
+            store.url, store.storage_options, keys_rules, sel, windows, client, definition
         )
         plans = plan_cells(collection.compact, rules, cfg.grid.eta)
         answers = collection.answer(plan_queries(plans))

@@ -38,7 +38,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import xarray as xr
@@ -56,7 +56,11 @@ from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
+from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.config import SweepConfig
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
 
@@ -231,7 +235,7 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
 
 
 def _activity_section(
-    store: Any, runs: xr.Dataset, out: Path, res: ReportResult, lines: list[str], rule: str
+    store: RunsView, runs: xr.Dataset, out: Path, res: ReportResult, lines: list[str], rule: str
 ) -> None:
     t = _runs_table(runs)
     lead = np.isin(t["variant"], LEADER_VARIANTS)
@@ -511,7 +515,7 @@ def _standard_section(
 
 
 def build_report(
-    cfg: Any,
+    cfg: SweepConfig,
     out: str | Path,
     *,
     n_boot: int = 200,

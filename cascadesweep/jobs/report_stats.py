@@ -32,6 +32,7 @@ from cascadesweep.analysis.run_stats import RunStats
 from cascadesweep.analysis.selection import Selection, parse_selection
 from cascadesweep.catalogue import stack_runs
 from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
+from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
 
 __all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
@@ -62,7 +63,7 @@ class SelectionData:
         ]
 
 
-def load_runs(store: Any, keys: Iterable[str]) -> xr.Dataset:
+def load_runs(store: RunsView, keys: Iterable[str]) -> xr.Dataset:
     """The stacked per-run variables (:func:`~cascadesweep.catalogue.stack_runs`), one run at
     a time in memory and only its per-run variables kept."""
     slim = []
@@ -113,7 +114,7 @@ def _fss_cells(
 
 
 def gather(
-    store: Any,
+    store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
     wanted: Mapping[str, Sequence[str]],
@@ -169,14 +170,13 @@ def gather(
             data.windows.extend(described)
             keys_rules: dict[str, list[str]] = {}
             for (key, rule), win in windows.items():
-                if win is not None or sel.value == "all":
+                if win is not None or sel is Selection.ALL:
                     keys_rules.setdefault(key, []).append(rule)
             if not keys_rules:
                 continue
             collection = collect_run_stats(
-                store.url, store.storage_options, keys_rules, sel.value, windows, client,
-                definition,
-            )  # fmt: skip
+                store.url, store.storage_options, keys_rules, sel, windows, client, definition
+            )
             data.stats.extend(collection.compact)
             if variant in fss_variants:
                 data.cells.extend(

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import (
@@ -28,6 +28,10 @@ from cascadesweep.analysis.run_stats import (
     compute_run_stats,
 )
 from cascadesweep.messages import progress_bar, with_progress
+from cascadesweep.params import Selection
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.store import RunStore
 
 __all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
 
@@ -37,7 +41,7 @@ def run_stats_task(
     storage_options: Mapping[str, Any],
     key: str,
     rules: Sequence[str],
-    selection: str,
+    selection: Selection,
     windows: Mapping[str, int | None],
     definition: AvalancheDefinition | None = None,
 ) -> dict[str, RunStats]:
@@ -53,7 +57,7 @@ def run_stats_task(
     marker = store.read_marker(key)
     content = None if marker is None else marker.get("content_sha256")
     cache = StatsCache(store)
-    win = {r: (None if selection == "all" else windows.get(r)) for r in rules}
+    win = {r: (None if selection is Selection.ALL else windows.get(r)) for r in rules}
     out: dict[str, RunStats] = {}
     for rule in rules:
         hit = cache.read(key, rule, selection, win[rule], content, definition)
@@ -69,7 +73,7 @@ def run_stats_task(
     return out
 
 
-def prune_cache(store: Any, complete: set[str], say: Callable[[str], None]) -> int:
+def prune_cache(store: RunStore, complete: set[str], say: Callable[[str], None]) -> int:
     """Delete the cached statistics of runs not in ``complete``, of other versions, and
     those whose digest does not match (they are recomputed, and it says so).
 
@@ -147,7 +151,7 @@ def collect_run_stats(
     url: str,
     storage_options: Mapping[str, Any],
     keys_rules: Mapping[str, Sequence[str]],
-    selection: str,
+    selection: Selection,
     windows: Mapping[tuple[str, str], int | None],
     client: Any = None,
     definition: AvalancheDefinition | None = None,

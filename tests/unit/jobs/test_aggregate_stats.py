@@ -19,6 +19,7 @@ import yaml
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law, with_perturbations
 from cascadesweep.jobs.aggregate import run_aggregate
+from cascadesweep.params import Selection
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name
 from cascadesweep.sweep.store import RunStore
@@ -100,7 +101,7 @@ def test_statistics_path_equals_catalogue_path(sweep: Path, selection, window):
 def test_run_statistics_round_trip_and_bad_cache_entries(sweep: Path):
     store = RunStore(load_sweep(sweep).store)
     key = sorted(store.complete_keys())[0]
-    (st,) = compute_run_stats(store.open_run(key), ["c2.5"], "induced", {"c2.5": 7})
+    (st,) = compute_run_stats(store.open_run(key), ["c2.5"], Selection.INDUCED, {"c2.5": 7})
     assert st.n > 0 and st.window == 7 and st.size.power.shape == (91,)
     back = RunStats.from_dict(st.to_dict())
     for name in ("power", "top", "hist", "values", "counts"):
@@ -158,7 +159,7 @@ def test_prune_deletes_entries_of_gone_runs_and_other_versions_only(sweep: Path,
     content = {k: store.read_marker(k)["content_sha256"] for k in keys[:2]}
     kept = []
     for k in keys[:2]:
-        (st,) = compute_run_stats(store.open_run(k), ["c2.5"], "all")
+        (st,) = compute_run_stats(store.open_run(k), ["c2.5"], Selection.ALL)
         kept.append(Path(cache.write(st, content[k])))
     old_version = cache.path(keys[0], "c2.5", "all", None).replace("/v1-", "/v0-")
     gone = cache.path("no-such-run", "c2.5", "all", None)

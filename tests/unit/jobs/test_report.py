@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import warnings
-from types import SimpleNamespace
+from pathlib import Path
 
 import pytest
+import yaml
 
 from cascadesweep.jobs.report import PAPER_TABLE_I, build_report
 from cascadesweep.model import NoiseFloorWarning, make_params, simulate
+from cascadesweep.sweep.config import SweepConfig, load_sweep
 from cascadesweep.sweep.plan import run_key
 from cascadesweep.sweep.store import RunStore
 
@@ -36,16 +38,22 @@ def store(tmp_path_factory):
     return str(path)
 
 
-def _cfg(store: str) -> SimpleNamespace:
-    """The parts of a sweep config the report reads (the store holds several sweeps' runs)."""
-    return SimpleNamespace(
-        name="t",
-        description="small",
-        store=store,
-        store_options={},
-        analysis=SimpleNamespace(selection="all", window="auto"),
-        grid=SimpleNamespace(thresholds=[SimpleNamespace(label="c2.5")]),
-    )
+def _cfg(store: str) -> SweepConfig:
+    """A real sweep config on ``store`` (the store holds several sweeps' runs: the report
+    reads the runs it is given, whatever the grid)."""
+    doc = {
+        "name": "t",
+        "description": "small",
+        "grid": {"L": [8], "eta": [0.2], "thresholds": [{"factor": 2.5}], "seeds": 1},
+        "analysis": {"selection": "all", "window": "auto"},
+        "store": store,
+        "tracking": {"enabled": False},
+    }
+    path = Path(store).parent / "t.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    cfg = load_sweep(path)
+    assert cfg.store == store and cfg.grid.thresholds[0].label == "c2.5"
+    return cfg
 
 
 def test_report_writes_every_applicable_section(store, tmp_path):

@@ -14,6 +14,8 @@ import pytest
 from bad_input import invoke
 from hostile_zips import base_export, write_sweep
 
+from cascadesweep.params import Selection
+
 
 @pytest.fixture
 def imported(tmp_path: Path) -> Path:
@@ -43,7 +45,8 @@ def test_an_edited_entry_is_recomputed_and_said_so(imported: Path) -> None:
 
     store = RunStore(load_sweep(imported).store)
     key = sorted(store.complete_keys())[0]
-    first = run_stats_task(store.url, {}, key, ["c2.5"], "all", {})["c2.5"]  # computes, caches
+    # computes, caches
+    first = run_stats_task(store.url, {}, key, ["c2.5"], Selection.ALL, {})["c2.5"]
     cache = StatsCache(store)
     path = Path(cache.path(key, "c2.5", "all", None))
     assert path.exists() and cache.check() == []
@@ -51,7 +54,7 @@ def test_an_edited_entry_is_recomputed_and_said_so(imported: Path) -> None:
     assert cache.check() == [(key, path.parent.name)]
     content = store.read_marker(key)["content_sha256"]
     assert cache.read(key, "c2.5", "all", None, content) is None  # refused on read
-    again = run_stats_task(store.url, {}, key, ["c2.5"], "all", {})["c2.5"]
+    again = run_stats_task(store.url, {}, key, ["c2.5"], Selection.ALL, {})["c2.5"]
     # recomputed from the run, not the edit
     assert json.dumps(again.to_dict(), sort_keys=True) == json.dumps(
         first.to_dict(), sort_keys=True
@@ -71,7 +74,7 @@ def test_status_verify_checks_the_cache(imported: Path) -> None:
 
     store = RunStore(load_sweep(imported).store)
     key = sorted(store.complete_keys())[0]
-    run_stats_task(store.url, {}, key, ["c2.5"], "all", {})
+    run_stats_task(store.url, {}, key, ["c2.5"], Selection.ALL, {})
     code, output, tb = invoke(["status", str(imported), "--verify"], imported.parent)
     assert tb is None and code == 0, output
     assert "statistics cache: 0 entries do not match" in output
