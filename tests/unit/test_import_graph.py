@@ -69,7 +69,12 @@ MAY_IMPORT = {
 MAX_LINES = 700
 # Over the limit today, each with its owner's reason; the test fails once one is short again,
 # so that the exemption goes with it.
-LONG_FOR_NOW: dict[str, str] = {}
+LONG_FOR_NOW: dict[str, str] = {
+    "cascadesweep/analysis/moments.py": "one concept (the moment analysis), its fit cut into "
+    "named steps of <= 80 lines (issue 24); the file cap gives way to a function budget",
+    "cascadesweep/analysis/collapse.py": "one concept (the finite-size collapse), _collapse cut "
+    "into named steps of <= 80 lines (issue 24); the file cap gives way to a function budget",
+}
 
 
 def module_name(path: Path) -> str:
