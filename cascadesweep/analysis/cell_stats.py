@@ -110,8 +110,37 @@ def selection_windows(
         variant, no perturbation, window outside the period);
         :class:`NoSummaryHistograms` when the summaries cannot give the windows.
     """
-    sel = selection
-    chosen = {}  # (key, rule) -> (summary, index of the rule)
+    chosen = _chosen(summaries, rules, L_values, eta_values, variant)
+    if selection is Selection.ALL or not chosen:
+        return {k: None for k in chosen}, []
+    _check_perturbed(chosen, selection)
+    periods = [int(s["perturb_every"]) for s, _ in chosen.values()]
+    if window is not None and not (isinstance(window, str) and window == "auto"):
+        if isinstance(window, bool) or not isinstance(window, int | np.integer):
+            raise SelectionError(
+                f"window: must be a whole number of frames or 'auto', got {window!r}"
+            )
+        if not 1 <= int(window) <= max(min(periods), 1):
+            raise SelectionError(
+                f"window: {window} frames must lie in [1, {min(periods)}] (the perturbation period)"
+            )
+        return {k: int(window) for k in chosen}, [{"window": int(window)}]
+    return _auto_windows(chosen)
+
+
+#: (run key, rule) -> (the run's summary, the index of the rule in it)
+_Chosen = dict[tuple[str, str], tuple[Mapping[str, Any], int]]
+
+
+def _chosen(
+    summaries: Mapping[str, Mapping[str, Any]],
+    rules: Sequence[str],
+    L_values: Sequence[float] | None,
+    eta_values: Sequence[float] | None,
+    variant: str | None,
+) -> _Chosen:
+    """The (run, rule) pairs on the grid, of the variant, with avalanches."""
+    chosen: _Chosen = {}
     for key in sorted(summaries):
         s = summaries[key]
         if not _keep(s, L_values, eta_values, variant):
@@ -119,8 +148,11 @@ def selection_windows(
         for i, rule in enumerate(s.get("rules", [])):
             if rule in rules and int(s["n_avalanches"][i]) > 0:
                 chosen[(key, rule)] = (s, i)
-    if sel is Selection.ALL or not chosen:
-        return {k: None for k in chosen}, []
+    return chosen
+
+
+def _check_perturbed(chosen: _Chosen, sel: Selection) -> None:
+    """An induced selection needs perturbed runs whose summaries hold full histograms."""
     from cascadesweep.params import Variant
 
     known = {v.value for v in Variant}
@@ -137,22 +169,17 @@ def selection_windows(
             "this catalogue follows one (since_perturbation is -1 throughout): only "
             "selection 'all' applies"
         )
-    periods = [int(s["perturb_every"]) for s, _ in chosen.values()]
     if any(len(s["since_hist"][i]) != int(s["perturb_every"]) for s, i in chosen.values()):
         raise NoSummaryHistograms(
             "the runs' summaries hold no full since_perturbation histograms (a period above "
             "their bins, or runs without a recorded step count)"
         )
-    if window is not None and not (isinstance(window, str) and window == "auto"):
-        if isinstance(window, bool) or not isinstance(window, int | np.integer):
-            raise SelectionError(
-                f"window: must be a whole number of frames or 'auto', got {window!r}"
-            )
-        if not 1 <= int(window) <= max(min(periods), 1):
-            raise SelectionError(
-                f"window: {window} frames must lie in [1, {min(periods)}] (the perturbation period)"
-            )
-        return {k: int(window) for k in chosen}, [{"window": int(window)}]
+
+
+def _auto_windows(
+    chosen: _Chosen,
+) -> tuple[dict[tuple[str, str], int | None], list[dict[str, Any]]]:
+    """Each cell's automatic window from its runs' pooled ``since_perturbation`` histograms."""
     cells: dict[tuple[Any, ...], list[tuple[str, str]]] = {}
     with_variant = any(s.get("variant") for s, _ in chosen.values())
     for key, rule in chosen:

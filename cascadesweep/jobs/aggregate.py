@@ -57,6 +57,7 @@ from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:
     from cascadesweep.sweep.config import SweepConfig
+    from cascadesweep.sweep.store import RunStore
 
 __all__ = [
     "ROLE_AGGREGATE",
@@ -376,6 +377,44 @@ def _aggregate_catalogue(
     return out, n_runs
 
 
+def _variants_cells(
+    cfg: SweepConfig,
+    store: RunStore,
+    rules: list[str],
+    sel: Selection,
+    win: int | str | None,
+    boot: Bootstrap,
+    *,
+    method: str,
+    client: Any,
+    cluster: bool | None,
+    say: Echo,
+) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
+    """Every variant's cells by ``method`` (the statistics path falls back to the catalogue
+    when the summaries hold no full histograms), and the complete runs."""
+    definition = cfg.analysis.definition
+    if method == "stats":
+        from cascadesweep.analysis.cell_stats import NoSummaryHistograms
+        from cascadesweep.jobs.aggregate_stats import aggregate_store
+        from cascadesweep.sweep.cluster import open_client
+        from cascadesweep.sweep.config import ClusterKind
+
+        if cluster is None:
+            cluster = cfg.cluster.kind is not ClusterKind.LOCAL
+        try:
+            with contextlib.ExitStack() as stack:
+                if client is None and cluster:
+                    client = stack.enter_context(open_client(cfg, echo=say))
+                return aggregate_store(
+                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
+                )
+        except NoSummaryHistograms as exc:
+            if not definition.is_default:
+                raise InputError(f"{exc}: min_active and merge_gap need them") from None
+            say(f"{exc}: every avalanche is loaded instead")
+    return _aggregate_catalogue(cfg, store, rules, sel, win, say, boot)
+
+
 def run_aggregate(
     cfg: SweepConfig,
     *,
@@ -435,28 +474,9 @@ def run_aggregate(
             "catalogue path knows only the kernel's avalanches (min_active 1, merge_gap 0); "
             "drop --catalogue to use the per-run statistics"
         )
-    if method == "stats":
-        from cascadesweep.analysis.cell_stats import NoSummaryHistograms
-        from cascadesweep.jobs.aggregate_stats import aggregate_store
-        from cascadesweep.sweep.cluster import open_client
-        from cascadesweep.sweep.config import ClusterKind
-
-        if cluster is None:
-            cluster = cfg.cluster.kind is not ClusterKind.LOCAL
-        try:
-            with contextlib.ExitStack() as stack:
-                if client is None and cluster:
-                    client = stack.enter_context(open_client(cfg, echo=say))
-                found_all, n_runs = aggregate_store(
-                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
-                )
-        except NoSummaryHistograms as exc:
-            if not definition.is_default:
-                raise InputError(f"{exc}: min_active and merge_gap need them") from None
-            say(f"{exc}: every avalanche is loaded instead")
-            method = "catalogue"
-    if method == "catalogue":
-        found_all, n_runs = _aggregate_catalogue(cfg, store, rules, sel, win, say, boot)
+    found_all, n_runs = _variants_cells(
+        cfg, store, rules, sel, win, boot, method=method, client=client, cluster=cluster, say=say
+    )
     cells = []
     for _variant, found in found_all:
         if not cfg.multi_variant:
