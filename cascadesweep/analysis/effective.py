@@ -125,14 +125,25 @@ class EffectiveExponents:
         a, t = self.names
         return [
             {
-                "kind": str(k), "L_lo": float(lo), "L_hi": float(hi), a: float(s),
-                f"{a}_err": float(se), t: float(ta), f"{t}_err": float(te),
+                "kind": str(k),
+                "L_lo": float(lo),
+                "L_hi": float(hi),
+                a: float(s),
+                f"{a}_err": float(se),
+                t: float(ta),
+                f"{t}_err": float(te),
             }
             for k, lo, hi, s, se, ta, te in zip(
-                self.kind, self.L_lo, self.L_hi, self.slope, self.slope_err, self.tau,
-                self.tau_err, strict=True,
+                self.kind,
+                self.L_lo,
+                self.L_hi,
+                self.slope,
+                self.slope_err,
+                self.tau,
+                self.tau_err,
+                strict=True,
             )
-        ]  # fmt: skip
+        ]
 
 
 def _line(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -178,9 +178,13 @@ def _plain(value: Any) -> Any:
 def _quantity(x: np.ndarray) -> QuantityStats:
     if x.size == 0:
         return QuantityStats(
-            np.zeros(Q_GRID.size), float("nan"), np.zeros(0), np.zeros(HIST_POINTS.size, np.int64),
-            np.zeros(0), np.zeros(0, np.int64),
-        )  # fmt: skip
+            np.zeros(Q_GRID.size),
+            float("nan"),
+            np.zeros(0),
+            np.zeros(HIST_POINTS.size, np.int64),
+            np.zeros(0),
+            np.zeros(0, np.int64),
+        )
     power, _, _ = run_sums(x, np.zeros(x.size, np.int64), Q_GRID)
     values, counts = np.unique(x, return_counts=True)
     top = np.sort(x)[::-1][:TOP]

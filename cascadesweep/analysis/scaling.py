@@ -160,9 +160,18 @@ def fit_average_size(
 
     cnt, ssum, s2sum, tsum = per_run(None), per_run(s), per_run(s * s), per_run(t)
     res = fit_binned_average_size(
-        cnt, ssum, s2sum, tsum, t_min=t_min, t_max=t_max, min_count=min_count,
-        n_boot=n_boot, seed=seed, weights=weights, sensitivity=sensitivity,
-    )  # fmt: skip
+        cnt,
+        ssum,
+        s2sum,
+        tsum,
+        t_min=t_min,
+        t_max=t_max,
+        min_count=min_count,
+        n_boot=n_boot,
+        seed=seed,
+        weights=weights,
+        sensitivity=sensitivity,
+    )
     if sensitivity and control is not None:
         ctrl = np.asarray(control, dtype=np.float64).ravel()
         if ctrl.shape != s.shape:
@@ -173,10 +182,17 @@ def fit_average_size(
                 keep = ctrl != drop
                 try:
                     alt_fit = fit_average_size(
-                        s[keep], t[keep], None, t_min=t_min, t_max=t_max,
-                        bins_per_decade=bins_per_decade, min_count=min_count, n_boot=2,
-                        seed=seed, sensitivity=False,
-                    )  # fmt: skip
+                        s[keep],
+                        t[keep],
+                        None,
+                        t_min=t_min,
+                        t_max=t_max,
+                        bins_per_decade=bins_per_decade,
+                        min_count=min_count,
+                        n_boot=2,
+                        seed=seed,
+                        sensitivity=False,
+                    )
                 except AnalysisError:
                     continue
                 res.sensitivity.append(

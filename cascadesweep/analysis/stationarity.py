@@ -48,8 +48,14 @@ __all__ = [
 DEFAULT_BLOCKS = 10
 EARLY_FRACTION = 0.3
 #: Quantities of a block (per rule where the name ends in a rule suffix), in report order.
-BLOCK_QUANTITIES = ("neighbours", "polarization", "rate", "rate_early", "duration_early",
-                    "size_early")  # fmt: skip
+BLOCK_QUANTITIES = (
+    "neighbours",
+    "polarization",
+    "rate",
+    "rate_early",
+    "duration_early",
+    "size_early",
+)
 
 
 def block_statistics(ds: xr.Dataset, n_blocks: int = DEFAULT_BLOCKS) -> dict[str, Any]:

@@ -651,9 +651,15 @@ def build_report(
     if eff:
         res.numbers["effective_exponents"] = eff
     conv = convergence_section(
-        fss, LEADER_VARIANTS, PAPER_TABLE_I, lambda fig, name: _save(fig, out, name, res), lines,
-        n_boot=n_boot, seed=seed, echo=say,
-    )  # fmt: skip
+        fss,
+        LEADER_VARIANTS,
+        PAPER_TABLE_I,
+        lambda fig, name: _save(fig, out, name, res),
+        lines,
+        n_boot=n_boot,
+        seed=seed,
+        echo=say,
+    )
     if conv:
         res.numbers["convergence"] = conv
     stat = stationarity_section(
