@@ -566,7 +566,7 @@ def build_report(
     """
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
     from cascadesweep.analysis.definitions import AvalancheDefinition
-    from cascadesweep.analysis.selection import parse_selection
+    from cascadesweep.analysis.selection import Selection, parse_selection
     from cascadesweep.analysis.verdicts import scope_note
     from cascadesweep.jobs.convergence import convergence_section
     from cascadesweep.jobs.report_effective import effective_section
@@ -577,7 +577,7 @@ def build_report(
 
     say = echo or (lambda _m: None)
     out = Path(out)
-    chosen = [parse_selection(x).value for x in (selections or [cfg.analysis.selection])]
+    chosen = [parse_selection(x) for x in (selections or [cfg.analysis.selection])]
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} is a file, not a folder")
     if (out / "summary.md").exists() and not overwrite:
@@ -597,7 +597,7 @@ def build_report(
     leaders = [v for v in LEADER_VARIANTS if v in present]
     wanted = {name: list(leaders) for name in chosen}
     if "standard" in present:
-        wanted.setdefault("all", []).append("standard")
+        wanted.setdefault(Selection.ALL, []).append("standard")
     rules = sorted({str(r) for s in mine.values() for r in s.get("rules", [])})
     if cluster is None:
         cluster = cfg.cluster.kind is not ClusterKind.LOCAL
@@ -644,8 +644,8 @@ def build_report(
     rule = cfg.grid.thresholds[0].label
     _turning_section(runs, out, res, lines)
     _activity_section(store, runs, out, res, lines, rule)
-    _distributions_section(by_selection[chosen[0]], out, res, lines)
-    fss = {name: by_selection[name] for name in chosen}
+    _distributions_section(by_selection[chosen[0].value], out, res, lines)
+    fss = {sel.value: by_selection[sel.value] for sel in chosen}
     _fss_section(fss, out, res, lines)
     eff = effective_section(fss, lambda fig, name: _save(fig, out, name, res), lines)
     if eff:

@@ -29,7 +29,7 @@ from cascadesweep.analysis.finite_size import (
     plan_queries,
 )
 from cascadesweep.analysis.run_stats import RunStats
-from cascadesweep.analysis.selection import Selection, parse_selection
+from cascadesweep.analysis.selection import Selection
 from cascadesweep.catalogue import stack_runs
 from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
 from cascadesweep.jobs.views import RunsView
@@ -117,7 +117,7 @@ def gather(
     store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
-    wanted: Mapping[str, Sequence[str]],
+    wanted: Mapping[Selection, Sequence[str]],
     *,
     window: int | str | None,
     client: Any,
@@ -149,8 +149,7 @@ def gather(
         What counts as one avalanche (default: the kernel's).
     """
     out: dict[str, SelectionData] = {}
-    for name, variants in wanted.items():
-        sel = parse_selection(name)
+    for sel, variants in wanted.items():
         data = out.setdefault(sel.value, SelectionData(sel.value))
         for variant in variants:
             mine = {k: s for k, s in summaries.items() if str(s.get("variant", "")) == variant}
