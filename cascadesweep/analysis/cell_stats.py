@@ -1,41 +1,42 @@
-"""Finite-size analysis of a sweep from per-run statistics: the client side of aggregation.
+"""Per-run statistics pooled into a cell: the statistics side of the finite-size analysis.
 
-:func:`aggregate_stats` gives :func:`cascadesweep.analysis.finite_size.aggregate_catalogue`'s
-cells from :class:`~cascadesweep.analysis.run_stats.RunStats` (one per run and
-rule, computed next to the runs) instead of the avalanches:
+The finite-size analysis (:mod:`cascadesweep.analysis.finite_size`) reads only
+:class:`~cascadesweep.analysis.run_stats.RunStats`; this module holds what it
+computes from them:
 
 1. :func:`selection_windows` chooses every cell's window from the runs'
    ``since_perturbation`` histograms (the markers' summaries), exactly as
-   :func:`cascadesweep.analysis.selection.select` does on the pooled catalogue;
-2. the workers reduce each run under its window
-   (:func:`~cascadesweep.analysis.run_stats.compute_run_stats`);
-3. per cell, :class:`StatsFits` asks each run one
-   :class:`~cascadesweep.analysis.run_stats.RunQuery`
-   (the collapse points and duration bins chosen from the pooled statistics),
-   answered where the run's full statistics are, and hands
-   :func:`~cascadesweep.analysis.finite_size.analyse_cell_with` the fits.
+   :func:`cascadesweep.analysis.selection.select` does on the pooled catalogue
+   (the runs are then reduced under their windows,
+   :func:`~cascadesweep.analysis.run_stats.compute_run_stats`);
+2. :func:`cell_queries` chooses a cell's collapse points and duration bins from
+   the pooled compact statistics: one
+   :class:`~cascadesweep.analysis.run_stats.RunQuery` per run, answered where
+   the run's full statistics are;
+3. :class:`StatsFits` makes the cell's fits from the compact statistics and the
+   answers.
 
-Runs are ordered by key and resampled with the same bootstrap weights as in
-the avalanche path, so exponents, errors, replicates and problems are the
-same bit for bit (sizes and durations are integers: their sums are exact);
-only the effective counts ``n_eff`` behind the automatic q range add per-run
-sums instead of pooled ones (equal to rounding).
+Runs are ordered by key and resampled with the same bootstrap weights whether
+their statistics were computed next to a store's runs or from a catalogue in
+memory, so exponents, errors, replicates and problems are the same bit for bit.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from cascadesweep.analysis.collapse import CollapseResult, collapse_counts, collapse_points
-from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import CellAnalysis, analyse_cell_with
-from cascadesweep.analysis.moments import DEFAULT_Q, MomentScalingResult, fit_moment_sums
-from cascadesweep.analysis.problems import Problem, ProblemCode
+from cascadesweep.analysis.collapse import (
+    CollapseFit,
+    CollapseResult,
+    collapse_counts,
+    collapse_points,
+)
+from cascadesweep.analysis.moments import DEFAULT_Q, MomentFit, MomentScalingResult, fit_moment_sums
 from cascadesweep.analysis.run_stats import HIST_POINTS, RunAnswer, RunQuery, RunStats
 from cascadesweep.analysis.scaling import (
     AverageSizeResult,
@@ -47,23 +48,20 @@ from cascadesweep.analysis.selection import (
     Selection,
     SelectionError,
     choose_window,
-    parse_selection,
 )
+from cascadesweep.choices import Quantity
 from cascadesweep.errors import AnalysisError
 
 __all__ = [
-    "Answerer",
     "NoSummaryHistograms",
     "StatsFits",
-    "aggregate_stats",
+    "ccdf_by_L",
     "ccdf_points",
     "cell_queries",
     "pooled_quantile",
     "selection_windows",
 ]
 
-#: Answers a cell's queries: run key -> query in, run key -> answer out.
-Answerer = Callable[[Mapping[str, RunQuery]], Mapping[str, RunAnswer]]
 _N_POINTS, _MIN_TAIL = 40, 10  # the collapses' defaults in analyse_cell
 
 
@@ -82,7 +80,7 @@ def _keep(s: Mapping[str, Any], L_values: Any, eta_values: Any, variant: str | N
 def selection_windows(
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
-    selection: Selection | str,
+    selection: Selection,
     window: int | str | None,
     *,
     L_values: Sequence[float] | None = None,
@@ -112,8 +110,37 @@ def selection_windows(
         variant, no perturbation, window outside the period);
         :class:`NoSummaryHistograms` when the summaries cannot give the windows.
     """
-    sel = parse_selection(selection)
-    chosen = {}  # (key, rule) -> (summary, index of the rule)
+    chosen = _chosen(summaries, rules, L_values, eta_values, variant)
+    if selection is Selection.ALL or not chosen:
+        return {k: None for k in chosen}, []
+    _check_perturbed(chosen, selection)
+    periods = [int(s["perturb_every"]) for s, _ in chosen.values()]
+    if window is not None and not (isinstance(window, str) and window == "auto"):
+        if isinstance(window, bool) or not isinstance(window, int | np.integer):
+            raise SelectionError(
+                f"window: must be a whole number of frames or 'auto', got {window!r}"
+            )
+        if not 1 <= int(window) <= max(min(periods), 1):
+            raise SelectionError(
+                f"window: {window} frames must lie in [1, {min(periods)}] (the perturbation period)"
+            )
+        return {k: int(window) for k in chosen}, [{"window": int(window)}]
+    return _auto_windows(chosen)
+
+
+#: (run key, rule) -> (the run's summary, the index of the rule in it)
+_Chosen = dict[tuple[str, str], tuple[Mapping[str, Any], int]]
+
+
+def _chosen(
+    summaries: Mapping[str, Mapping[str, Any]],
+    rules: Sequence[str],
+    L_values: Sequence[float] | None,
+    eta_values: Sequence[float] | None,
+    variant: str | None,
+) -> _Chosen:
+    """The (run, rule) pairs on the grid, of the variant, with avalanches."""
+    chosen: _Chosen = {}
     for key in sorted(summaries):
         s = summaries[key]
         if not _keep(s, L_values, eta_values, variant):
@@ -121,8 +148,11 @@ def selection_windows(
         for i, rule in enumerate(s.get("rules", [])):
             if rule in rules and int(s["n_avalanches"][i]) > 0:
                 chosen[(key, rule)] = (s, i)
-    if sel is Selection.ALL or not chosen:
-        return {k: None for k in chosen}, []
+    return chosen
+
+
+def _check_perturbed(chosen: _Chosen, sel: Selection) -> None:
+    """An induced selection needs perturbed runs whose summaries hold full histograms."""
     from cascadesweep.params import Variant
 
     known = {v.value for v in Variant}
@@ -139,22 +169,17 @@ def selection_windows(
             "this catalogue follows one (since_perturbation is -1 throughout): only "
             "selection 'all' applies"
         )
-    periods = [int(s["perturb_every"]) for s, _ in chosen.values()]
     if any(len(s["since_hist"][i]) != int(s["perturb_every"]) for s, i in chosen.values()):
         raise NoSummaryHistograms(
             "the runs' summaries hold no full since_perturbation histograms (a period above "
             "their bins, or runs without a recorded step count)"
         )
-    if window is not None and not (isinstance(window, str) and window == "auto"):
-        if isinstance(window, bool) or not isinstance(window, int | np.integer):
-            raise SelectionError(
-                f"window: must be a whole number of frames or 'auto', got {window!r}"
-            )
-        if not 1 <= int(window) <= max(min(periods), 1):
-            raise SelectionError(
-                f"window: {window} frames must lie in [1, {min(periods)}] (the perturbation period)"
-            )
-        return {k: int(window) for k in chosen}, [{"window": int(window)}]
+
+
+def _auto_windows(
+    chosen: _Chosen,
+) -> tuple[dict[tuple[str, str], int | None], list[dict[str, Any]]]:
+    """Each cell's automatic window from its runs' pooled ``since_perturbation`` histograms."""
     cells: dict[tuple[Any, ...], list[tuple[str, str]]] = {}
     with_variant = any(s.get("variant") for s, _ in chosen.values())
     for key, rule in chosen:
@@ -243,13 +268,13 @@ class StatsFits:
     def run_L(self) -> np.ndarray:
         return np.array([st.L for st in self.stats], np.float64)
 
-    def moments(self, quantity: str, weights: np.ndarray) -> MomentScalingResult:
+    def moments(self, quantity: Quantity, weights: np.ndarray) -> MomentScalingResult:
         q = [getattr(st, quantity) for st in self.stats]
         sums = np.array([x.sums(DEFAULT_Q) for x in q])
         sums_2q = np.array([x.sums(2.0 * DEFAULT_Q) for x in q])
         counts = np.array([st.n for st in self.stats], np.float64)
         return fit_moment_sums(
-            sums, sums_2q, counts, self.run_L, weights=weights, quantity=quantity
+            sums, sums_2q, counts, self.run_L, MomentFit(quantity=quantity), weights=weights
         )
 
     def average(self, L: float, weights: np.ndarray | None) -> AverageSizeResult:
@@ -262,7 +287,7 @@ class StatsFits:
         return fit_binned_average_size(*arrays, weights=weights)
 
     def collapse(
-        self, quantity: str, start: tuple[float, float] | None, n_boot: int, seed: int
+        self, quantity: Quantity, start: tuple[float, float] | None, n_boot: int, seed: int
     ) -> CollapseResult:
         if quantity in self.errors:
             raise self.errors[quantity]
@@ -279,7 +304,7 @@ class StatsFits:
                     "labels": np.array([st.key for st in mine]),
                 }
             )
-        return collapse_counts(curves, Ls, convention="size", start=start, n_boot=n_boot, seed=seed)
+        return collapse_counts(curves, Ls, CollapseFit(start=start, n_boot=n_boot, seed=seed))
 
 
 def pooled_hist(stats: Sequence[RunStats], quantity: str) -> np.ndarray:
@@ -323,83 +348,7 @@ def pooled_quantile(stats: Sequence[RunStats], quantity: str, q: float) -> float
     return float(np.exp(np.log(lo) + frac * (np.log(hi) - np.log(lo))))
 
 
-def _ccdf_points(stats: Sequence[RunStats], quantity: str) -> list[tuple[np.ndarray, np.ndarray]]:
+def ccdf_by_L(stats: Sequence[RunStats], quantity: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per L, ``P_c`` at the histogram points (from the log-binned histograms)."""
     Ls = np.unique([st.L for st in stats])
     return [ccdf_points([st for st in stats if st.L == L], quantity) for L in Ls]
-
-
-def aggregate_stats(
-    stats: Sequence[RunStats],
-    answer: Answerer,
-    rules: Sequence[str],
-    eta_values: Sequence[float],
-    *,
-    variant: str | None = None,
-    selection: Selection | str = Selection.ALL,
-    windows: Sequence[Mapping[str, Any]] = (),
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
-    definition: AvalancheDefinition | None = None,
-) -> list[CellAnalysis]:
-    """Analyse every (eta, rule) from the runs' compact statistics.
-
-    Parameters
-    ----------
-    stats
-        Compact :class:`RunStats` of the chosen runs (on the grid, of the
-        variant), one per run and rule, computed under the selection's windows.
-    answer
-        Answers a cell's queries from the full statistics (on the workers).
-    rules, eta_values, variant
-        The cells: every eta of ``eta_values`` and rule of ``rules``.
-    selection, windows
-        The selection and the window records of :func:`selection_windows`.
-    n_boot, collapse_boot, seed
-        See :func:`~cascadesweep.analysis.finite_size.analyse_cell`.
-    definition
-        The avalanche definition the statistics were computed under (labels the cells).
-    """
-    sel = parse_selection(selection)
-    d = definition or AvalancheDefinition()
-    cells = []
-    for eta in np.asarray(eta_values, np.float64):
-        for label in rules:
-            mine = sorted(
-                (st for st in stats if st.eta == float(eta) and st.rule == label and st.n > 0),
-                key=lambda st: st.key,
-            )
-            cell = CellAnalysis(
-                eta=float(eta),
-                rule=label,
-                threshold=float(mine[0].threshold) if mine else float("nan"),
-                L=np.unique([st.L for st in mine]),
-                n_runs=len(mine),
-                n_avalanches=int(sum(st.n for st in mine)),
-            )
-            if not mine:
-                cell.status = "empty: no avalanches"
-            else:
-                queries, errors = cell_queries(mine)
-                fits = StatsFits(mine, answer(queries), queries, errors)
-                cell.data = {
-                    "ccdf_size": _ccdf_points(mine, "size"),
-                    "ccdf_duration": _ccdf_points(mine, "duration"),
-                }
-                analyse_cell_with(
-                    fits, cell, fits.run_L, n_boot=n_boot, collapse_boot=collapse_boot, seed=seed
-                )
-            cell.variant = variant or ""
-            cell.selection = sel.value
-            cell.definition = d
-            cell.windows = [
-                dict(w) for w in windows if w.get("eta") == float(eta) and w.get("rule") == label
-            ]
-            cell.problems.extend(
-                Problem.of(ProblemCode.NO_INDUCED_RESPONSE, str(w["problem"]), source="selection")
-                for w in cell.windows
-                if w.get("problem")
-            )
-            cells.append(cell)
-    return cells

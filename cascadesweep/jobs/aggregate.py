@@ -41,17 +41,23 @@ import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cascadesweep.analysis.finite_size import CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.selection import Selection
 from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
+from cascadesweep.jobs.views import RunsView, SweepView
 from cascadesweep.locations import is_url
 from cascadesweep.sweep.plan import short_run_name
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.config import SweepConfig
+    from cascadesweep.sweep.store import RunStore
 
 __all__ = [
     "ROLE_AGGREGATE",
@@ -264,7 +270,7 @@ def reasons(cell: CellAnalysis) -> list[tuple[str, str]]:
 
 
 def _track(
-    cfg: Any, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
+    cfg: SweepConfig, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
 ) -> dict[str, str]:
     from cascadesweep.sweep import tracking as tr
 
@@ -337,7 +343,13 @@ def _track(
 
 
 def _aggregate_catalogue(
-    cfg: Any, store: Any, rules: list[str], sel: Any, win: Any, say: Echo, **opts: Any
+    cfg: SweepView,
+    store: RunsView,
+    rules: list[str],
+    sel: Selection,
+    win: int | str | None,
+    say: Echo,
+    boot: Bootstrap,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells from the whole catalogue in memory (``method="catalogue"``)."""
     avalanches, per_run = store.load_catalogue()
@@ -350,15 +362,61 @@ def _aggregate_catalogue(
     out = []
     for variant in variants:
         found = aggregate_catalogue(
-            avalanches, rules, L_values=cfg.grid.L, eta_values=cfg.grid.eta, variant=variant,
-            selection=sel, window=win, **opts,
-        )  # fmt: skip
+            avalanches,
+            rules,
+            L_values=cfg.grid.L,
+            eta_values=cfg.grid.eta,
+            variant=variant,
+            selection=sel,
+            window=win,
+            n_boot=boot.n_boot,
+            collapse_boot=boot.collapse_boot,
+            seed=boot.seed,
+        )
         out.append((variant, found))
     return out, n_runs
 
 
+def _variants_cells(
+    cfg: SweepConfig,
+    store: RunStore,
+    rules: list[str],
+    sel: Selection,
+    win: int | str | None,
+    boot: Bootstrap,
+    *,
+    method: str,
+    client: Any,
+    cluster: bool | None,
+    say: Echo,
+) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
+    """Every variant's cells by ``method`` (the statistics path falls back to the catalogue
+    when the summaries hold no full histograms), and the complete runs."""
+    definition = cfg.analysis.definition
+    if method == "stats":
+        from cascadesweep.analysis.cell_stats import NoSummaryHistograms
+        from cascadesweep.jobs.aggregate_stats import aggregate_store
+        from cascadesweep.sweep.cluster import open_client
+        from cascadesweep.sweep.config import ClusterKind
+
+        if cluster is None:
+            cluster = cfg.cluster.kind is not ClusterKind.LOCAL
+        try:
+            with contextlib.ExitStack() as stack:
+                if client is None and cluster:
+                    client = stack.enter_context(open_client(cfg, echo=say))
+                return aggregate_store(
+                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
+                )
+        except NoSummaryHistograms as exc:
+            if not definition.is_default:
+                raise InputError(f"{exc}: min_active and merge_gap need them") from None
+            say(f"{exc}: every avalanche is loaded instead")
+    return _aggregate_catalogue(cfg, store, rules, sel, win, say, boot)
+
+
 def run_aggregate(
-    cfg: Any,
+    cfg: SweepConfig,
     *,
     n_boot: int = 200,
     collapse_boot: int = 50,
@@ -407,7 +465,7 @@ def run_aggregate(
     sel = parse_selection(selection if selection is not None else cfg.analysis.selection)
     win = window if window is not None else cfg.analysis.window
     definition = cfg.analysis.definition
-    opts: dict[str, Any] = dict(n_boot=n_boot, collapse_boot=collapse_boot, seed=seed)
+    boot = Bootstrap(n_boot, collapse_boot, seed)
     if method not in ("stats", "catalogue"):
         raise InputError(f"method must be 'stats' or 'catalogue', got {method!r}")
     if method == "catalogue" and not definition.is_default:
@@ -416,28 +474,9 @@ def run_aggregate(
             "catalogue path knows only the kernel's avalanches (min_active 1, merge_gap 0); "
             "drop --catalogue to use the per-run statistics"
         )
-    if method == "stats":
-        from cascadesweep.analysis.cell_stats import NoSummaryHistograms
-        from cascadesweep.jobs.aggregate_stats import aggregate_store
-        from cascadesweep.sweep.cluster import open_client
-        from cascadesweep.sweep.config import ClusterKind
-
-        if cluster is None:
-            cluster = cfg.cluster.kind is not ClusterKind.LOCAL
-        try:
-            with contextlib.ExitStack() as stack:
-                if client is None and cluster:
-                    client = stack.enter_context(open_client(cfg, echo=say))
-                found_all, n_runs = aggregate_store(
-                    cfg, store, rules, sel, win, client, say, definition=definition, **opts
-                )
-        except NoSummaryHistograms as exc:
-            if not definition.is_default:
-                raise InputError(f"{exc}: min_active and merge_gap need them") from None
-            say(f"{exc}: every avalanche is loaded instead")
-            method = "catalogue"
-    if method == "catalogue":
-        found_all, n_runs = _aggregate_catalogue(cfg, store, rules, sel, win, say, **opts)
+    found_all, n_runs = _variants_cells(
+        cfg, store, rules, sel, win, boot, method=method, client=client, cluster=cluster, say=say
+    )
     cells = []
     for _variant, found in found_all:
         if not cfg.multi_variant:

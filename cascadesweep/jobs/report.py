@@ -38,12 +38,13 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.cell_stats import ccdf_points, pooled_quantile
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.analysis.turning import (
     estimate_turning_cutoff,
     order_parameter_table,
@@ -55,7 +56,11 @@ from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
+from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.config import SweepConfig
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
 
@@ -221,7 +226,7 @@ def _turning_section(runs: xr.Dataset, out: Path, res: ReportResult, lines: list
 
 
 def _activity_section(
-    store: Any, runs: xr.Dataset, out: Path, res: ReportResult, lines: list[str], rule: str
+    store: RunsView, runs: xr.Dataset, out: Path, res: ReportResult, lines: list[str], rule: str
 ) -> None:
     t = _runs_table(runs)
     lead = np.isin(t["variant"], LEADER_VARIANTS)
@@ -495,7 +500,7 @@ def _standard_section(
 
 
 def build_report(
-    cfg: Any,
+    cfg: SweepConfig,
     out: str | Path,
     *,
     n_boot: int = 200,
@@ -546,7 +551,7 @@ def build_report(
     """
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
     from cascadesweep.analysis.definitions import AvalancheDefinition
-    from cascadesweep.analysis.selection import parse_selection
+    from cascadesweep.analysis.selection import Selection, parse_selection
     from cascadesweep.analysis.verdicts import scope_note
     from cascadesweep.jobs.convergence import convergence_section
     from cascadesweep.jobs.report_effective import effective_section
@@ -557,7 +562,7 @@ def build_report(
 
     say = echo or (lambda _m: None)
     out = Path(out)
-    chosen = [parse_selection(x).value for x in (selections or [cfg.analysis.selection])]
+    chosen = [parse_selection(x) for x in (selections or [cfg.analysis.selection])]
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} is a file, not a folder")
     if (out / "summary.md").exists() and not overwrite:
@@ -577,7 +582,7 @@ def build_report(
     leaders = [v for v in LEADER_VARIANTS if v in present]
     wanted = {name: list(leaders) for name in chosen}
     if "standard" in present:
-        wanted.setdefault("all", []).append("standard")
+        wanted.setdefault(Selection.ALL, []).append("standard")
     rules = sorted({str(r) for s in mine.values() for r in s.get("rules", [])})
     if cluster is None:
         cluster = cfg.cluster.kind is not ClusterKind.LOCAL
@@ -590,10 +595,17 @@ def build_report(
             if client is None and cluster:
                 client = stack.enter_context(open_client(cfg, echo=say))
             by_selection = gather(
-                store, mine, rules, wanted, window=cfg.analysis.window, client=client, say=say,
-                n_boot=n_boot, collapse_boot=collapse_boot, seed=seed, fss_variants=leaders,
+                store,
+                mine,
+                rules,
+                wanted,
+                window=cfg.analysis.window,
+                client=client,
+                say=say,
+                boot=Bootstrap(n_boot, collapse_boot, seed),
+                fss_variants=leaders,
                 definition=definition,
-            )  # fmt: skip
+            )
     except NoSummaryHistograms as exc:
         raise StoreError(
             f"{exc}: the report needs them for selection {', '.join(chosen)}; "
@@ -617,16 +629,22 @@ def build_report(
     rule = cfg.grid.thresholds[0].label
     _turning_section(runs, out, res, lines)
     _activity_section(store, runs, out, res, lines, rule)
-    _distributions_section(by_selection[chosen[0]], out, res, lines)
-    fss = {name: by_selection[name] for name in chosen}
+    _distributions_section(by_selection[chosen[0].value], out, res, lines)
+    fss = {sel.value: by_selection[sel.value] for sel in chosen}
     _fss_section(fss, out, res, lines)
     eff = effective_section(fss, lambda fig, name: _save(fig, out, name, res), lines)
     if eff:
         res.numbers["effective_exponents"] = eff
     conv = convergence_section(
-        fss, LEADER_VARIANTS, PAPER_TABLE_I, lambda fig, name: _save(fig, out, name, res), lines,
-        n_boot=n_boot, seed=seed, echo=say,
-    )  # fmt: skip
+        fss,
+        LEADER_VARIANTS,
+        PAPER_TABLE_I,
+        lambda fig, name: _save(fig, out, name, res),
+        lines,
+        n_boot=n_boot,
+        seed=seed,
+        echo=say,
+    )
     if conv:
         res.numbers["convergence"] = conv
     stat = stationarity_section(

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import (
@@ -28,6 +28,10 @@ from cascadesweep.analysis.run_stats import (
     compute_run_stats,
 )
 from cascadesweep.messages import progress_bar, with_progress
+from cascadesweep.params import Selection
+
+if TYPE_CHECKING:
+    from cascadesweep.sweep.store import RunStore
 
 __all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
 
@@ -37,7 +41,7 @@ def run_stats_task(
     storage_options: Mapping[str, Any],
     key: str,
     rules: Sequence[str],
-    selection: str,
+    selection: Selection,
     windows: Mapping[str, int | None],
     definition: AvalancheDefinition | None = None,
 ) -> dict[str, RunStats]:
@@ -53,7 +57,7 @@ def run_stats_task(
     marker = store.read_marker(key)
     content = None if marker is None else marker.get("content_sha256")
     cache = StatsCache(store)
-    win = {r: (None if selection == "all" else windows.get(r)) for r in rules}
+    win = {r: (None if selection is Selection.ALL else windows.get(r)) for r in rules}
     out: dict[str, RunStats] = {}
     for rule in rules:
         hit = cache.read(key, rule, selection, win[rule], content, definition)
@@ -69,7 +73,7 @@ def run_stats_task(
     return out
 
 
-def prune_cache(store: Any, complete: set[str], say: Callable[[str], None]) -> int:
+def prune_cache(store: RunStore, complete: set[str], say: Callable[[str], None]) -> int:
     """Delete the cached statistics of runs not in ``complete``, of other versions, and
     those whose digest does not match (they are recomputed, and it says so).
 
@@ -99,8 +103,8 @@ def _compact(stats: dict[str, RunStats]) -> dict[str, RunStats]:
     return {rule: st.compact() for rule, st in stats.items()}
 
 
-def _answer(stats: dict[str, RunStats], rule: str, query: RunQuery) -> RunAnswer:
-    return answer_query(stats[rule], query)
+def _answer(stats: dict[str, RunStats], queries: Mapping[str, RunQuery]) -> dict[str, RunAnswer]:
+    return {rule: answer_query(stats[rule], q) for rule, q in queries.items()}
 
 
 class StatsCollection:
@@ -113,17 +117,30 @@ class StatsCollection:
         self._held = held
         self._client = client
 
-    def answerer(self, rule: str) -> Any:
-        """An :data:`~cascadesweep.analysis.cell_stats.Answerer` for one rule's cells."""
+    def answer(
+        self, queries: Mapping[tuple[str, str], RunQuery]
+    ) -> dict[tuple[str, str], RunAnswer]:
+        """Answer ``(run key, rule) -> query`` from the full statistics, where they are.
 
-        def answer(queries: Mapping[str, RunQuery]) -> dict[str, RunAnswer]:
-            keys = sorted(queries)
-            if self._client is None:
-                return {k: _answer(run_stats_task(*self._held[k]), rule, queries[k]) for k in keys}
-            futs = [self._client.submit(_answer, self._held[k], rule, queries[k]) for k in keys]
-            return dict(zip(keys, self._client.gather(futs), strict=True))
-
-        return answer
+        The queries are those of
+        :func:`~cascadesweep.analysis.finite_size.plan_queries`; one task per run
+        answers all of its rules (on the workers, or here reading the run's
+        full statistics back from the cache).
+        """
+        by_key: dict[str, dict[str, RunQuery]] = {}
+        for (key, rule), query in queries.items():
+            by_key.setdefault(key, {})[rule] = query
+        keys = sorted(by_key)
+        if self._client is None:
+            found = [_answer(run_stats_task(*self._held[k]), by_key[k]) for k in keys]
+        else:
+            futs = [self._client.submit(_answer, self._held[k], by_key[k]) for k in keys]
+            found = self._client.gather(futs)
+        return {
+            (k, rule): a
+            for k, answers in zip(keys, found, strict=True)
+            for rule, a in answers.items()
+        }
 
     def release(self) -> None:
         """Drop the full statistics (on the workers)."""
@@ -134,7 +151,7 @@ def collect_run_stats(
     url: str,
     storage_options: Mapping[str, Any],
     keys_rules: Mapping[str, Sequence[str]],
-    selection: str,
+    selection: Selection,
     windows: Mapping[tuple[str, str], int | None],
     client: Any = None,
     definition: AvalancheDefinition | None = None,
@@ -168,10 +185,10 @@ def collect_run_stats(
     futures = {}
     for k in keys:
         rules, wins = args[k]
+        task_args = (url, dict(storage_options), k, rules, selection, wins, definition)
         futures[k] = client.submit(
-            run_stats_task, url, dict(storage_options), k, rules, selection, wins, definition,
-            key=f"cascadesweep-stats-{k}-{token}", pure=False,
-        )  # fmt: skip
+            run_stats_task, *task_args, key=f"cascadesweep-stats-{k}-{token}", pure=False
+        )
     from distributed import as_completed
 
     pending = {client.submit(_compact, futures[k]): k for k in keys}
