@@ -13,7 +13,7 @@ Uncertainties come from a bootstrap over runs, stratified by system size
 ``s**q`` for every ``q`` are computed once, so a replicate costs
 ``O(runs x q)``, not a pass over the avalanches.
 
-Two uncertainties per exponent (DESIGN.md, "Analysis"): *statistical*, the
+Two uncertainties per exponent (docs/concepts/scaling-analysis.md): *statistical*, the
 bootstrap standard deviation, and *systematic*, the largest change of the
 exponent over the sensitivity refits: the ``q`` range's lower end moved by
 +-0.5 (never below ``tau - 1 + 0.5``), its upper end by +-1 (never beyond the

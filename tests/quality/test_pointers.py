@@ -18,9 +18,8 @@ PACKAGE = ROOT / "cascadesweep"
 PATH = re.compile(r"(?<![\w/.])((?:docs|tests)/[\w./*-]*\w)")
 TEST_NAME = re.compile(r"(?<![\w/.])(test_[\w*]+\.py)\b")
 
-# Modules another change is rewriting now; their DESIGN.md citation moves with that change
-# (moments.py: "Analysis" is docs/concepts/scaling-analysis.md, "Errors").
-DESIGN_PENDING = {"cascadesweep/analysis/moments.py"}
+# Modules still allowed to cite DESIGN.md (none: its content is in docs/).
+DESIGN_PENDING: set[str] = set()
 
 
 def _sources() -> list[tuple[str, str]]:
