@@ -13,6 +13,7 @@ if _FIXTURES not in sys.path:  # helper modules of tests/fixtures/ import by the
     sys.path.insert(0, _FIXTURES)
 
 from numba_warmup import configure_numba_cache, warm_numba  # noqa: E402
+from scheduling import file_rank, longest_first  # noqa: E402
 from tiers import TIERS, resolve_tier  # noqa: E402
 
 TESTS = Path(__file__).resolve().parent
@@ -48,6 +49,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
     The tier markers a test inherits are replaced by the one it resolves to, so that
     ``-m integration`` does not select a distributed test marked ``integration`` as well.
+    The tests are then ordered longest file first (tests/fixtures/scheduling.py).
     """
     seen: dict[str, tuple[str, ...]] = {}
     for item in items:
@@ -64,6 +66,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(tier)
             item.user_properties.append(("tier", tier))  # in --junitxml reports
     config.stash[TIERS_SEEN] = seen
+
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        try:
+            path = item.path.resolve().relative_to(TESTS).as_posix()
+        except ValueError:
+            path = item.nodeid.split("::", 1)[0]
+        tiers = seen[item.nodeid]
+        return file_rank(path, tiers[0] if len(tiers) == 1 else None)
+
+    items[:] = longest_first(items, rank)
 
 
 @pytest.fixture(scope="session")

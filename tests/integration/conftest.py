@@ -8,7 +8,7 @@ import pytest
 # its program on 127.0.0.1, stops it by PID, fails if a process is left behind, and skips
 # with the reason when the component is not installed (.ci/run installs them all).
 from compose_helpers import compose_stack  # noqa: F401
-from s3_helpers import s3, s3_server  # noqa: F401
+from s3_helpers import s3, s3_reference, s3_server  # noqa: F401
 from slurm_helpers import slurm, slurm_session  # noqa: F401
 from sweep_helpers import (
     free_port,

@@ -9,38 +9,13 @@ two timing attributes of each group's zarr.json.
 
 from __future__ import annotations
 
-import json
 import os
-import signal
-import subprocess
 import uuid
 from pathlib import Path
 
-import psutil
 import pytest
-from process_helpers import (
-    listening_addresses,
-    start_process,
-    stop_process,
-    tail,
-    tree_pids,
-    wait_until,
-)
-from sweep_helpers import (
-    BIN,
-    VOLATILE,
-    assert_same_run,
-    cli_process,
-    free_port,
-    group_files,
-    reference_store,
-    running,
-    scheduler_cmd,
-    wait_for_port,
-    wait_workers,
-    worker_cmd,
-    write_sweep,
-)
+from s3_helpers import assert_same_as_reference, new_bucket, s3_sweep
+from sweep_helpers import assert_same_run, cli_process, write_sweep
 
 from cascadesweep.errors import StoreError
 from cascadesweep.sweep.config import load_sweep
@@ -53,63 +28,18 @@ pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
 # credentials and connections) per process, which in-process calls would share.
 cli = cli_process
 
-HANG_PRELOAD = Path(__file__).resolve().parents[1] / "fixtures" / "hang_before_marker.py"
 
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """The tiny sweep computed serially into a local store."""
-    d = tmp_path_factory.mktemp("s3-ref")
-    cfg = load_sweep(write_sweep(d, name="tiny"))
-    return reference_store(cfg, d / "ref.zarr")
-
-
-def _s3_sweep(directory: Path, s3, bucket: str, name: str = "tiny", **changes) -> Path:
-    return write_sweep(
-        directory, name=name, store=f"s3://{bucket}/sweeps/{name}.zarr",
-        store_options={"endpoint_url": s3.endpoint}, tracking={"enabled": False}, **changes,
-    )  # fmt: skip
-
-
-def _bucket(s3) -> str:
-    name = f"cs-{uuid.uuid4().hex[:12]}"
-    s3.make_bucket(name)
-    return name
-
-
-def _objects(fs, root: str, key: str) -> dict[str, bytes]:
-    base = f"{root}/runs/{key}"
-    return {p[len(base) + 1 :]: fs.cat_file(p) for p in fs.find(base)}
-
-
-def _assert_same_as_reference(fs, root: str, ref: Path, keys) -> None:
-    listed = sorted(p.rsplit("/", 1)[-1] for p in fs.ls(f"{root}/runs", detail=False))
-    assert listed == sorted([*keys, "zarr.json"])  # every run once, the group's metadata
-    for key in keys:
-        got, want = _objects(fs, root, key), group_files(ref, key)
-        assert sorted(got) == sorted(want), key
-        for rel in want:
-            if rel == "zarr.json":
-                a, b = json.loads(got[rel]), json.loads(want[rel])
-                for meta in (a, b):
-                    for v in VOLATILE:
-                        meta["attributes"].pop(v, None)
-                assert a == b, key
-            else:
-                assert got[rel] == want[rel], f"{key}/{rel}"
-
-
-def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, reference):
+def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
     assert s3.listening() == [s3.endpoint.removeprefix("http://")]
-    bucket = _bucket(s3)
-    path = _s3_sweep(tmp_path, s3, bucket)
+    bucket = new_bucket(s3)
+    path = s3_sweep(tmp_path, s3, bucket)
     cfg = load_sweep(path)
     keys = sorted(s.key for s in plan_runs(cfg))
     proc = cli("submit", str(path), "--no-progress")
     assert proc.returncode == 0, proc.stderr
     assert "12/12 runs stored (12 computed now)" in proc.stdout
     fs, root = s3.fs(), f"{bucket}/sweeps/tiny.zarr"
-    _assert_same_as_reference(fs, root, reference, keys)
+    assert_same_as_reference(fs, root, s3_reference, keys)
     assert sorted(p.rsplit("/", 1)[-1] for p in fs.ls(f"{root}/complete", detail=False)) == [
         *keys,
         "zarr.json",
@@ -131,7 +61,7 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, reference):
     again = cli("submit", str(path), "--no-progress", "--verify")
     assert again.returncode == 0, again.stderr
     assert "(1 computed now)" in again.stdout
-    _assert_same_as_reference(s3.fs(), root, reference, keys)
+    assert_same_as_reference(s3.fs(), root, s3_reference, keys)
     ds = RunStore(cfg.store, cfg.store_options).open_run(victim)
     assert ds.attrs["run_key"] == victim
 
@@ -147,74 +77,11 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, reference):
     assert "imported 12 runs" in imported.stdout
     local_store = Path(load_sweep(local).store)
     for key in keys:
-        assert_same_run(local_store, reference, key)
-
-
-def test_worker_killed_between_data_and_marker(tmp_path, s3, reference):
-    bucket = _bucket(s3)
-    path = _s3_sweep(tmp_path, s3, bucket)
-    cfg = load_sweep(path)
-    keys = sorted(s.key for s in plan_runs(cfg))
-    fs, root = s3.fs(), f"{bucket}/sweeps/tiny.zarr"
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    signal_file = tmp_path / "marker-signal"
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    with running(scheduler_cmd(port), logs / "scheduler.log") as sched:
-        wait_for_port(port, sched)
-        victim = start_process(
-            [*worker_cmd(port, "victim"), "--preload", str(HANG_PRELOAD)],
-            logs / "victim.log",
-            env={**s3.env, "CASCADESWEEP_TEST_MARKER_SIGNAL": str(signal_file)},
-        )
-        try:
-            wait_workers(port, 1)
-            bound = listening_addresses([*tree_pids(sched), *tree_pids(victim)])
-            assert len(bound) >= 4 and all(a.startswith("127.0.0.1:") for a in bound), bound
-            client = subprocess.Popen(
-                [str(BIN / "cascadesweep"), "submit", str(path), "--scheduler", address,
-                 "--no-progress"],
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            )  # fmt: skip
-
-            def at_marker() -> bool:
-                assert client.poll() is None, client.communicate()
-                return signal_file.exists()
-
-            wait_until(at_marker, 300, f"no marker was reached:\n{tail(logs / 'victim.log')}")
-            torn = signal_file.read_text()
-            tree = [psutil.Process(victim.pid), *psutil.Process(victim.pid).children(True)]
-            for p in tree:
-                p.send_signal(signal.SIGKILL)
-            psutil.wait_procs(tree, timeout=10)
-        finally:
-            stop_process(victim)
-        # the run's data is on the server, its marker is not: the run does not exist for readers
-        assert _objects(fs, root, torn), "the data objects were not written"
-        assert not fs.exists(f"{root}/complete/{torn}/zarr.json")
-        store = RunStore(cfg.store, cfg.store_options)
-        assert torn not in store.complete_keys() and store.torn_keys() == {torn}
-        with pytest.raises(StoreError, match="not complete"):
-            store.open_run(torn)
-        status = cli("status", str(path))
-        assert "torn groups (ignored, recomputed on submit): 1" in status.stdout
-        assert "runs: 0/12 complete" in status.stdout
-        client.send_signal(signal.SIGINT)
-        _out, err = client.communicate(timeout=120)
-        assert client.returncode == 130, err
-        # a healthy worker: the next submit recomputes the torn run with the others
-        with running(worker_cmd(port, "healthy"), logs / "healthy.log", env=s3.env):
-            wait_workers(port, 1)
-            again = cli("submit", str(path), "--scheduler", address, "--no-progress")
-    assert again.returncode == 0, again.stderr
-    assert "12/12 runs stored (12 computed now)" in again.stdout
-    assert RunStore(cfg.store, cfg.store_options).torn_keys() == set()
-    _assert_same_as_reference(s3.fs(), root, reference, keys)
+        assert_same_run(local_store, s3_reference, key)
 
 
 def test_a_bucket_that_does_not_exist_fails_before_any_run(tmp_path, s3):
-    path = _s3_sweep(tmp_path, s3, f"missing-{uuid.uuid4().hex[:8]}")
+    path = s3_sweep(tmp_path, s3, f"missing-{uuid.uuid4().hex[:8]}")
     proc = cli("submit", str(path), "--no-progress")
     assert proc.returncode == 2, proc.stderr
     assert "store: cannot write s3://missing-" in proc.stderr
@@ -224,8 +91,8 @@ def test_a_bucket_that_does_not_exist_fails_before_any_run(tmp_path, s3):
 
 @pytest.mark.parametrize("which", ["key", "secret"])
 def test_wrong_credentials_fail_before_any_run(tmp_path, s3, which, monkeypatch):
-    bucket = _bucket(s3)
-    path = _s3_sweep(tmp_path, s3, bucket)
+    bucket = new_bucket(s3)
+    path = s3_sweep(tmp_path, s3, bucket)
     env = {**os.environ}
     env["AWS_ACCESS_KEY_ID" if which == "key" else "AWS_SECRET_ACCESS_KEY"] = "WRONG0123456789"
     proc = cli("submit", str(path), "--no-progress", env=env)
