@@ -17,14 +17,13 @@ import subprocess
 import time
 from pathlib import Path
 
-import numpy as np
 import psutil
 import pytest
-import xarray as xr
 from sweep_helpers import (
     BIN,
     assert_same_run,
     cli,
+    count_avalanches,
     free_port,
     mlflow_search,
     reference_store,
@@ -50,15 +49,6 @@ pytestmark = pytest.mark.integration
 
 # Heavier runs (about 0.3-1 s each) so that faults land mid-sweep.
 FAULT_MODEL = {"perturbations": 60, "warmup": 500, "trace_frames": 100, "sample_every": 50}
-
-
-def _counts_from_catalogues(store_dir: Path, keys, value: float) -> int:
-    """Avalanches at threshold ``value`` over runs, read with xarray alone (an oracle)."""
-    total = 0
-    for key in keys:
-        with xr.open_zarr(store_dir / "runs" / key, consolidated=False) as ds:
-            total += int(np.isclose(ds["threshold"].values, value, atol=1e-12).sum())
-    return total
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +97,7 @@ def test_local_cluster_sweep_end_to_end(tmp_path):
         keys = [s.key for s in specs if s.cell["L"] == L and s.cell["eta"] == eta]
         value = float(run.data.params["threshold_rad"])
         assert run.data.metrics["runs_done"] == 3
-        assert run.data.metrics["avalanches"] == _counts_from_catalogues(store_dir, keys, value)
+        assert run.data.metrics["avalanches"] == count_avalanches(store_dir, keys, value)
         assert run.data.metrics["particle_updates_per_second"] > 0
         assert run.info.status == "FINISHED"
     assert parent[0].data.metrics["runs_done"] == 12
@@ -264,9 +254,7 @@ def test_tracking_down_then_caught_up(tmp_path, dask_scheduler, mlflow_server):
         value = 1.4 if rule == "abs1.4" else 2.5 * math.pi * eta
         keys = [s.key for s in specs if s.cell["L"] == L and s.cell["eta"] == eta]
         assert rest_metrics(run)["runs_done"] == 3
-        assert rest_metrics(run)["avalanches"] == _counts_from_catalogues(
-            Path(cfg.store), keys, value
-        )
+        assert rest_metrics(run)["avalanches"] == count_avalanches(Path(cfg.store), keys, value)
     # the tracking server down for `track` itself is a clear error
     down = cli("track", str(path), "--tracking-uri", dead)
     assert down.returncode == 2 and "unreachable" in down.stderr
@@ -294,7 +282,7 @@ def test_target_cells_receive_seeds_until_they_hold_the_target(tmp_path, dask_sc
     for cell in cells:
         # counted again from the catalogues themselves
         keys = cell.keys_done
-        assert _counts_from_catalogues(Path(cfg.store), keys, cell.threshold) == cell.avalanches
+        assert count_avalanches(Path(cfg.store), keys, cell.threshold) == cell.avalanches
     by_group: dict[float, list] = {}
     for cell in cells:
         by_group.setdefault(cell.eta, []).append(cell)

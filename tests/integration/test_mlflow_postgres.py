@@ -20,11 +20,17 @@ import urllib.parse
 import urllib.request
 from pathlib import Path
 
-import numpy as np
 import pytest
-import xarray as xr
 from process_helpers import wait_until
-from sweep_helpers import BIN, cli, mlflow_search, rest_metrics, rest_tags, write_sweep
+from sweep_helpers import (
+    BIN,
+    cli,
+    count_avalanches,
+    mlflow_search,
+    rest_metrics,
+    rest_tags,
+    write_sweep,
+)
 
 from cascadesweep.jobs.aggregate import exponents_paths
 from cascadesweep.sweep.config import load_sweep
@@ -66,14 +72,6 @@ def _artifact(base: str, run_id: str, path: str) -> bytes:
     return _get(f"{base}/get-artifact?{q}")
 
 
-def _avalanches(store_dir: Path, keys, value: float) -> int:
-    total = 0
-    for key in keys:
-        with xr.open_zarr(store_dir / "runs" / key, consolidated=False) as ds:
-            total += int(np.isclose(ds["threshold"].values, value, atol=1e-12).sum())
-    return total
-
-
 def test_services_bind_loopback_and_store_in_postgres(stack):
     assert stack.listening() and all(a.startswith("127.0.0.1:") for a in stack.listening())
     tables = {r[0] for r in stack.postgres.query("SELECT tablename FROM pg_tables")}
@@ -111,7 +109,7 @@ def test_sweep_and_aggregation_read_back_through_the_rest_api(tmp_path, stack):
         keys = sorted(s.key for s in specs if s.cell["L"] == L)
         assert rest_metrics(run)["runs_done"] == 3
         value = 2.5 * math.pi * 0.2
-        assert rest_metrics(run)["avalanches"] == _avalanches(Path(cfg.store), keys, value)
+        assert rest_metrics(run)["avalanches"] == count_avalanches(Path(cfg.store), keys, value)
         # artifacts through the server (proxied to --artifacts-destination)
         assert json.loads(_artifact(base, run["info"]["run_id"], "runs.json")) == keys
     # the sweep file as its parent's artifact, byte for byte
@@ -210,7 +208,7 @@ def test_server_restarted_mid_sweep_and_track_catches_up(tmp_path, stack):
         L, eta, rule = (part.split("=")[1] for part in tags["cascadesweep.cell"].split(","))
         keys = [s.key for s in specs if s.cell["L"] == int(L) and s.cell["eta"] == float(eta)]
         value = 1.4 if rule == "abs1.4" else 2.5 * math.pi * float(eta)
-        assert rest_metrics(run)["avalanches"] == _avalanches(Path(cfg.store), keys, value)
+        assert rest_metrics(run)["avalanches"] == count_avalanches(Path(cfg.store), keys, value)
 
 
 def test_a_wrong_postgres_password_fails_before_any_run(tmp_path, stack):

@@ -26,7 +26,16 @@ from typing import Any
 
 import psutil
 import pytest
-from sweep_helpers import BIN, HOST, cli, free_port, stop, wait_for_http, write_sweep
+from sweep_helpers import (
+    HOST,
+    cli,
+    cli_job,
+    completion_markers,
+    free_port,
+    stop,
+    wait_for_http,
+    write_sweep,
+)
 
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
@@ -40,19 +49,6 @@ SLOW_SWEEP: dict[str, Any] = {
     "model": {"perturbations": 60, "warmup": 200, "trace_frames": 100, "sample_every": 50},
     "cluster": {"kind": "local", "workers": 1},
 }
-
-
-def _markers(store: Path) -> int:
-    done = store / "complete"
-    return len(list(done.glob("*/zarr.json"))) if done.is_dir() else 0
-
-
-def _popen(*args: str) -> subprocess.Popen[str]:
-    """``cascadesweep ARGS`` in its own session (its own process group, like a shell job)."""
-    return subprocess.Popen(
-        [str(BIN / "cascadesweep"), *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-    )  # fmt: skip
 
 
 def _wait_for(predicate: Any, proc: subprocess.Popen[str], timeout: float, what: str) -> None:
@@ -86,7 +82,7 @@ def _gone(procs: list[psutil.Process], timeout: float = 30) -> list[psutil.Proce
 def test_ui_stops_the_mlflow_server_on_termination(tmp_path: Path, sig: signal.Signals) -> None:
     path = write_sweep(tmp_path, name="ui")
     port = free_port()
-    ui = _popen("ui", str(path), "--port", str(port))
+    ui = cli_job("ui", str(path), "--port", str(port))
     children: list[psutil.Process] = []
     try:
         wait_for_http(f"http://{HOST}:{port}/health", timeout=180)
@@ -111,10 +107,10 @@ def test_ctrl_c_twice_reports_what_status_finds(tmp_path: Path) -> None:
     cfg = load_sweep(path)
     planned = len(plan_runs(cfg))
     store = Path(cfg.store)
-    proc = _popen("submit", str(path), "--no-track", "--no-progress")
+    proc = cli_job("submit", str(path), "--no-track", "--no-progress")
     group: list[psutil.Process] = []
     try:
-        _wait_for(lambda: _markers(store) >= 1, proc, 300, "first run stored")
+        _wait_for(lambda: len(completion_markers(store)) >= 1, proc, 300, "first run stored")
         group = psutil.Process(proc.pid).children(recursive=True)
         os.killpg(proc.pid, signal.SIGINT)
         time.sleep(0.3)
@@ -137,7 +133,7 @@ def test_ctrl_c_twice_reports_what_status_finds(tmp_path: Path) -> None:
     status = cli("status", str(path))
     assert status.returncode == 0, status.stderr
     assert f"runs: {said}/{planned} complete" in status.stdout
-    assert _markers(store) == said
+    assert len(completion_markers(store)) == said
 
 
 def _parent_created(cfg: Any) -> bool:
@@ -178,10 +174,10 @@ def test_a_killed_client_parent_run_is_marked_killed(tmp_path: Path, next_comman
     cfg = load_sweep(path)
     planned = len(plan_runs(cfg))
     store = Path(cfg.store)
-    proc = _popen("submit", str(path), "--no-progress")
+    proc = cli_job("submit", str(path), "--no-progress")
     group: list[psutil.Process] = []
     try:
-        _wait_for(lambda: _markers(store) >= 1 and _parent_created(cfg), proc, 300,
+        _wait_for(lambda: len(completion_markers(store)) >= 1 and _parent_created(cfg), proc, 300,
                   "first run stored and parent run created")  # fmt: skip
         group = psutil.Process(proc.pid).children(recursive=True)
         proc.kill()  # the client only, as `kill -9 PID` does
@@ -192,7 +188,7 @@ def test_a_killed_client_parent_run_is_marked_killed(tmp_path: Path, next_comman
         for p in _gone(group, timeout=60):  # workers orphaned by the kill, stopped by PID
             with contextlib.suppress(psutil.NoSuchProcess):
                 p.kill()
-    stored = _markers(store)
+    stored = len(completion_markers(store))
     assert 1 <= stored < planned
     before = _parent(cfg)
     assert before.info.status == "RUNNING"  # what a SIGKILL leaves behind

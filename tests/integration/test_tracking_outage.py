@@ -20,7 +20,16 @@ from pathlib import Path
 
 import psutil
 import pytest
-from sweep_helpers import BIN, free_port, mlflow_cmd, start, stop, wait_for_http, write_sweep
+from sweep_helpers import (
+    BIN,
+    completion_markers,
+    free_port,
+    mlflow_cmd,
+    start,
+    stop,
+    wait_for_http,
+    write_sweep,
+)
 
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.outage import HTTP_LIMITS, request_give_up_seconds
@@ -36,11 +45,6 @@ OUTAGE_SWEEP = {
 }
 #: Dask's shutdown, the final health probe and interpreter exit on a loaded 2-core machine.
 SHUTDOWN_SLACK_S = 30.0
-
-
-def _markers(store: Path) -> list[Path]:
-    done = store / "complete"
-    return sorted(done.glob("*/zarr.json")) if done.is_dir() else []
 
 
 def _tree(pid: int) -> list[psutil.Process]:
@@ -73,7 +77,7 @@ def test_client_exits_in_bounded_time_with_every_run_stored(tmp_path: Path, outa
         )  # fmt: skip
         try:
             deadline = time.monotonic() + 240
-            while not _markers(store) and client.poll() is None:
+            while not completion_markers(store) and client.poll() is None:
                 assert time.monotonic() < deadline, "no run stored after 240 s"
                 time.sleep(0.05)
             assert client.poll() is None, "the sweep ended before the outage"
@@ -96,7 +100,7 @@ def test_client_exits_in_bounded_time_with_every_run_stored(tmp_path: Path, outa
         stop(server, sig_kill=True)
 
     assert client.returncode == 0, err
-    markers = _markers(store)
+    markers = completion_markers(store)
     assert len(markers) == planned, (len(markers), planned)
     stored_before_outage = sum(1 for m in markers if m.stat().st_mtime <= t_outage)
     assert stored_before_outage < planned, "the outage came after the last run"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from sweep_helpers import BIN, cli, stop, write_sweep
+from sweep_helpers import cli, cli_job, completion_markers, stop, write_sweep
 
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
@@ -61,19 +61,12 @@ def _check_database(db: Path) -> None:
     assert versions == [(_head_revision(),)]
 
 
-def _popen(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [str(BIN / "cascadesweep"), *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-    )  # fmt: skip
-
-
 def test_two_concurrent_first_submits_leave_a_usable_sqlite_store(tmp_path: Path) -> None:
     path = write_sweep(tmp_path, "twice", **TINY)
     cfg = load_sweep(path)
     db = Path(cfg.tracking_uri.removeprefix("sqlite:///"))
     assert not db.exists()
-    procs = [_popen("submit", str(path), "--no-progress") for _ in range(2)]
+    procs = [cli_job("submit", str(path), "--no-progress") for _ in range(2)]
     try:
         outs = [p.communicate(timeout=600) for p in procs]
     finally:
@@ -129,21 +122,16 @@ def test_a_database_creation_cut_short_by_a_full_disk_leaves_no_broken_file(
     _check_database(db)
 
 
-def _markers(store: Path) -> int:
-    done = store / "complete"
-    return len(list(done.glob("*/zarr.json"))) if done.is_dir() else 0
-
-
 def test_sigterm_to_submit_behaves_like_ctrl_c(tmp_path: Path) -> None:
     path = write_sweep(tmp_path, "term", **SLOW)
     cfg = load_sweep(path)
     planned = len(plan_runs(cfg))
     store = Path(cfg.store)
-    proc = _popen("submit", str(path), "--no-progress")
+    proc = cli_job("submit", str(path), "--no-progress")
     group: list[psutil.Process] = []
     try:
         deadline = time.monotonic() + 300
-        while _markers(store) < 1:
+        while len(completion_markers(store)) < 1:
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no run stored after 300 s"
             time.sleep(0.05)
