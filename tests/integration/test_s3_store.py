@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from s3_helpers import assert_same_as_reference, new_bucket, s3_sweep
 from sweep_helpers import assert_same_run, cli_process, write_sweep
+from sweep_helpers import cli as cli_in_process
 
 from cascadesweep.errors import StoreError
 from cascadesweep.sweep.config import load_sweep
@@ -104,6 +105,6 @@ def test_wrong_credentials_fail_before_any_run(tmp_path, s3, which, monkeypatch)
 
 def test_local_stores_take_no_store_options(tmp_path):
     path = write_sweep(tmp_path, store_options={"endpoint_url": "http://127.0.0.1:1"})
-    proc = cli("validate", str(path))
+    proc = cli_in_process("validate", str(path))  # no S3 reached: no process of its own needed
     assert proc.returncode == 2
     assert "store_options: only URL stores" in proc.stderr
