@@ -99,7 +99,7 @@ def test_worker_killed_between_data_and_marker(tmp_path, s3, s3_reference):
             store.open_run(torn)
         status = cli("status", str(path))
         assert "torn groups (ignored, recomputed on submit): 1" in status.stdout
-        assert "runs: 0/12 complete" in status.stdout
+        assert f"runs: 0/{len(keys)} complete" in status.stdout
         client.send_signal(signal.SIGINT)
         _out, err = client.communicate(timeout=120)
         assert client.returncode == 130, err
@@ -108,6 +108,7 @@ def test_worker_killed_between_data_and_marker(tmp_path, s3, s3_reference):
             wait_workers(port, 1)
             again = cli("submit", str(path), "--scheduler", address, "--no-progress")
     assert again.returncode == 0, again.stderr
-    assert "12/12 runs stored (12 computed now)" in again.stdout
+    n = len(keys)
+    assert n == 4 and f"{n}/{n} runs stored ({n} computed now)" in again.stdout
     assert RunStore(cfg.store, cfg.store_options).torn_keys() == set()
     assert_same_as_reference(s3.fs(), root, s3_reference, keys)

@@ -38,7 +38,8 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
     keys = sorted(s.key for s in plan_runs(cfg))
     proc = cli("submit", str(path), "--no-progress")
     assert proc.returncode == 0, proc.stderr
-    assert "12/12 runs stored (12 computed now)" in proc.stdout
+    n = len(keys)
+    assert n == 4 and f"{n}/{n} runs stored ({n} computed now)" in proc.stdout
     fs, root = s3.fs(), f"{bucket}/sweeps/tiny.zarr"
     assert_same_as_reference(fs, root, s3_reference, keys)
     assert sorted(p.rsplit("/", 1)[-1] for p in fs.ls(f"{root}/complete", detail=False)) == [
@@ -47,7 +48,7 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
     ]
     status = cli("status", str(path), "--verify")
     assert status.returncode == 0, status.stderr
-    assert "runs: 12/12 complete" in status.stdout and "checksums: 0 corrupted" in status.stdout
+    assert f"runs: {n}/{n} complete" in status.stdout and "checksums: 0 corrupted" in status.stdout
 
     # corrupted after completion (same size, one byte changed): verify names it, submit fixes it
     victim = keys[3]
@@ -70,12 +71,12 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
     archive = tmp_path / "tiny.zip"
     exported = cli("export", str(path), "--out", str(archive))
     assert exported.returncode == 0, exported.stderr
-    assert "exported 12 runs" in exported.stdout
+    assert f"exported {n} runs" in exported.stdout
     (tmp_path / "local").mkdir()
     local = write_sweep(tmp_path / "local", name="tiny")
     imported = cli("import", str(archive), str(local))
     assert imported.returncode == 0, imported.stderr
-    assert "imported 12 runs" in imported.stdout
+    assert f"imported {n} runs" in imported.stdout
     local_store = Path(load_sweep(local).store)
     for key in keys:
         assert_same_run(local_store, s3_reference, key)
