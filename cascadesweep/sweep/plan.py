@@ -202,6 +202,26 @@ def selected_counts(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) ->
     return totals
 
 
+def _without_response(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) -> set[str]:
+    """Rules whose runs hold avalanches but no induced response to select from.
+
+    Under ``induced`` or ``first`` with ``window: auto``, a rule whose pooled
+    histogram of start times shows no response to the perturbations (the
+    background drowns it, e.g. 2.5 pi eta at eta = 0.3 and L = 220) selects none
+    however many seeds run: more seeds are not planned for it (its target stays
+    unmet and ``status`` shows its window as ``-``). A rule without any
+    avalanche yet still gets more seeds (the first batch may just be short).
+    """
+    if cfg.analysis.selection is Selection.ALL or isinstance(cfg.analysis.window, int):
+        return set()
+    windows = cell_windows(cfg, summaries)
+    found: dict[str, int] = {}
+    for summary in summaries:
+        for i, label in enumerate(summary.get("rules", [])):
+            found[label] = found.get(label, 0) + int(summary["n_avalanches"][i])
+    return {label for label, w in windows.items() if w is None and found.get(label, 0) > 0}
+
+
 def _seed_sequence(initial: Sequence[int]) -> Iterable[int]:
     yield from initial
     nxt = max(initial) + 1
@@ -232,10 +252,11 @@ def plan_group_seeds(
     planned = len(initial)
     if n_done:
         totals = selected_counts(cfg, list(done.values()))
+        unreachable = _without_response(cfg, list(done.values()))
         need = 0
         for label, target in targets.items():
             have = totals[label]
-            if have < target:
+            if have < target and label not in unreachable:
                 per_run = have / n_done
                 more = math.ceil((target - have) / per_run) if per_run > 0 else n_done
                 need = max(need, more)
