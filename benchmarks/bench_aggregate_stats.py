@@ -56,7 +56,8 @@ ETA, FACTOR = 0.2, 2.5
 def _build_run(store_url: str, index: int, L: int, n: int) -> int:
     """Write one synthetic run (on a worker); returns its avalanche count."""
     from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.stored import store_run
 
     sample = truncated_power_law(
         [L], tau_s=1.5, D=2.0, z=1.0, n_runs=1, n_per_run=n, seed=1000 + index,
@@ -67,7 +68,7 @@ def _build_run(store_url: str, index: int, L: int, n: int) -> int:
         extra_attrs={"threshold_factors": [FACTOR]}, key_prefix=f"bench{index:05d}",
         rules=[f"c{FACTOR:g}"],
     )  # fmt: skip
-    RunStore(store_url).write_run(str(ds.attrs["run_key"]), ds)
+    store_run(RunStore(store_url), str(ds.attrs["run_key"]), ds)
     return int(ds.sizes["avalanche"])
 
 
@@ -163,8 +164,8 @@ def main() -> None:
         return
     from distributed import Client
 
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.cluster import local_cluster
-    from cascadesweep.sweep.store import RunStore
 
     n_total, n_runs = int(args.avalanches), int(args.runs)
     per_run = n_total // n_runs

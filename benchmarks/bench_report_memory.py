@@ -54,7 +54,8 @@ def _build(store: Path, runs: int, avalanches: int) -> Path:
         truncated_power_law,
         with_perturbations,
     )
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.stored import store_run
 
     per_L = runs // len(L_VALUES)
     st = RunStore(str(store))
@@ -69,7 +70,7 @@ def _build(store: Path, runs: int, avalanches: int) -> Path:
             extra_attrs={"threshold_factors": [FACTOR], "steps": PERIOD * 10**6},
             key_prefix=f"b{L}", rules=[f"c{FACTOR:g}"],
         ):  # fmt: skip
-            st.write_run(ds.attrs["run_key"], ds)
+            store_run(st, ds.attrs["run_key"], ds)
     doc = {
         "name": "bench-report",
         "grid": {"L": L_VALUES, "eta": [ETA], "thresholds": [{"factor": FACTOR}]},
@@ -85,8 +86,8 @@ def _child(mode: str, config: str, out: str) -> None:
     import json as _json
 
     from cascadesweep.jobs.report import build_report
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(config)
     store = RunStore(cfg.store)

@@ -180,12 +180,12 @@ def _sweep_text(n_runs: int, target: bool) -> str:
 def _stored_summaries(cfg: Any, specs: list[Any], per_run: int) -> dict[str, dict[str, Any]]:
     """What the store would hold with every run done: one real run's summary, re-keyed.
 
-    The summary comes from :func:`cascadesweep.sweep.summary.run_summary` of one
+    The summary comes from :func:`cascadesweep.summary.run_summary` of one
     short simulation with the sweep's thresholds; each run's copy carries its own
     key, L, eta and seed, and ``per_run`` avalanches under every rule.
     """
     from cascadesweep.model import simulate
-    from cascadesweep.sweep.summary import run_summary
+    from cascadesweep.summary import run_summary
 
     first = specs[0]
     params = first.params.model_copy(update={"steps": 500, "warmup": 0})
@@ -250,15 +250,17 @@ def bench_planning(n_runs: int, repeats: int) -> dict[str, Any]:
 
 def bench_store(n_runs: int, repeats: int) -> dict[str, Any]:
     from cascadesweep.model import make_params, simulate
-    from cascadesweep.sweep.store import COMPLETE, MARKER_ATTR, RUNS, RunStore
-    from cascadesweep.sweep.summary import summary_digest
+    from cascadesweep.storage.backend import COMPLETE, MARKER_ATTR, RUNS
+    from cascadesweep.storage.run_meta import summary_digest
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.stored import store_run
 
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="bench-store-") as tmp:
         store = RunStore(Path(tmp) / "s.zarr")
         params = make_params(L=8, eta=0.2, steps=500, warmup=0, trace_frames=100,
                              sample_every=50, threshold_factors=(2.5, 2.8), seed=0)  # fmt: skip
-        store.write_run("0" * 24, simulate(params, run_key="0" * 24))
+        store_run(store, "0" * 24, simulate(params, run_key="0" * 24))
         src_group = store.root / RUNS / ("0" * 24)
         meta = json.loads((store.root / COMPLETE / ("0" * 24) / "zarr.json").read_text())
         t0 = time.perf_counter()

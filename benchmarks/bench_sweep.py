@@ -52,12 +52,13 @@ def _calibrate(L: int, eta: float) -> float:
 def _warm_worker() -> float:
     """Load the Numba cache and the Zarr write path on a worker (untimed)."""
     from cascadesweep.model import SimulationParams, simulate
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.stored import store_run
 
     t0 = time.perf_counter()
     ds = simulate(SimulationParams(L=8, eta=0.2, steps=500, warmup=0))
     with tempfile.TemporaryDirectory() as tmp:
-        RunStore(tmp).write_run("warm", ds)
+        store_run(RunStore(tmp), "warm", ds)
     return time.perf_counter() - t0
 
 

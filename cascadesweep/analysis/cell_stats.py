@@ -94,7 +94,7 @@ def selection_windows(
     Parameters
     ----------
     summaries
-        Run key -> marker summary (:class:`cascadesweep.sweep.summary.RunSummary`).
+        Run key -> marker summary (:class:`cascadesweep.summary.RunSummary`).
     rules, selection, window, L_values, eta_values, variant
         As in :func:`~cascadesweep.analysis.finite_size.aggregate_catalogue`.
 

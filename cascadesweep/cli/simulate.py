@@ -128,7 +128,7 @@ def simulate_cmd(
             ds.to_zarr(out, mode="w" if overwrite else "w-", consolidated=False, zarr_format=3)
         except (FileExistsError, ValueError) as exc:  # ValueError: zarr's "already exists"
             raise InputError(f"--out: cannot write {out!r}: {exc}") from None
-        from cascadesweep.sweep.files import consolidate_group
+        from cascadesweep.storage.files import consolidate_group
 
         consolidate_group(out)  # one run, written once: xr.open_zarr(out) opens it, no warning
         typer.echo(f"catalogue written to {out}")

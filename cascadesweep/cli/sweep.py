@@ -133,9 +133,10 @@ def sweep_status(
     from cascadesweep.analysis.problems import ProblemCode
     from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, drift_label, drifting
     from cascadesweep.drift import REL_DRIFT, Z_DRIFT
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.sweep.stored import verify_run_summary
 
     cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(
         selection=selection, window=window_value(window), min_active=min_active,
@@ -201,7 +202,7 @@ def sweep_status(
         bad = sorted(
             k
             for k in (s.key for s in specs if s.key in summaries)
-            if not store.verify_run(k, summary=True)
+            if not verify_run_summary(store, k)
         )
         typer.echo(f"checksums: {len(bad)} corrupted" + (": " + name_some(bad) if bad else ""))
         from cascadesweep.sweep.stats_cache import StatsCache
@@ -232,11 +233,11 @@ def sweep_export(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Write the complete runs of a sweep's store into one zip (to move or commit results)."""
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.plan import plan_runs
     from cascadesweep.sweep.portable import export_runs
-    from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(file, scale, sets=sets)
     store = RunStore(cfg.store, cfg.store_options)
@@ -277,10 +278,10 @@ def sweep_import(
 ) -> None:
     """Check an export run by run and merge the runs that pass into the sweep's store."""
     from cascadesweep.messages import note as progress_note
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.portable import VerifyPlan, import_runs
-    from cascadesweep.sweep.store import RunStore
 
     if verify_fraction is not None and not 0 < verify_fraction <= 1:
         raise ExportError(f"--verify-fraction: {verify_fraction} is not in (0, 1]")

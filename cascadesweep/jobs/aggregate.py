@@ -3,7 +3,7 @@
 ``cascadesweep aggregate FILE`` (:func:`run_aggregate`):
 
 1. loads the sweep file and reads **only complete runs** from its store
-   (:meth:`cascadesweep.sweep.store.RunStore.load_catalogue`), keeping runs on
+   (:meth:`cascadesweep.storage.store.RunStore.load_catalogue`), keeping runs on
    the sweep's grid of ``L`` and ``eta``;
 2. analyses every ``eta`` and threshold rule (a *cell* across sizes) with
    :func:`cascadesweep.analysis.finite_size.aggregate_catalogue`: moments of
@@ -399,7 +399,7 @@ def run_aggregate(
         for a local cluster); False computes them in this process, one run at a time.
     """
     from cascadesweep.analysis.selection import parse_selection
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     say = echo or (lambda _m: None)
     store = RunStore(cfg.store, cfg.store_options)

@@ -46,7 +46,7 @@ def aggregate_store(
     Parameters
     ----------
     cfg, store
-        The sweep config and its :class:`~cascadesweep.sweep.store.RunStore`.
+        The sweep config and its :class:`~cascadesweep.storage.store.RunStore`.
     rules, sel, win
         Rule labels, selection and window.
     client

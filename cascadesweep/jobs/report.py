@@ -565,10 +565,10 @@ def build_report(
     from cascadesweep.analysis.verdicts import scope_note
     from cascadesweep.jobs.convergence import convergence_section
     from cascadesweep.jobs.report_effective import effective_section
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.cluster import open_client
     from cascadesweep.sweep.config import ClusterKind
     from cascadesweep.sweep.plan import plan_runs
-    from cascadesweep.sweep.store import RunStore
 
     say = echo or (lambda _m: None)
     out = Path(out)

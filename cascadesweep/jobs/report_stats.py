@@ -86,7 +86,7 @@ def gather(
     Parameters
     ----------
     store, summaries
-        The :class:`~cascadesweep.sweep.store.RunStore` and the summaries of
+        The :class:`~cascadesweep.storage.store.RunStore` and the summaries of
         the runs to report (run key -> marker summary).
     rules
         Threshold-rule labels.

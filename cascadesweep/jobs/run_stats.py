@@ -46,8 +46,8 @@ def run_stats_task(
     Returns rule -> full :class:`RunStats`. A run that is not complete or
     fails its checksums raises :class:`~cascadesweep.errors.StoreError`.
     """
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.stats_cache import StatsCache
-    from cascadesweep.sweep.store import RunStore
 
     store = RunStore(url, storage_options)
     marker = store.read_marker(key)

@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cascadesweep.errors import InputError
 from cascadesweep.messages import name_some
-from cascadesweep.sweep.run_meta import KEY_PATTERN
+from cascadesweep.storage.run_meta import KEY_PATTERN
 
 __all__ = [
     "EXPORT_ATTR",

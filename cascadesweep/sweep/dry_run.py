@@ -18,9 +18,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.plan import RunSpec, plan_runs
-from cascadesweep.sweep.store import RunStore
 
 __all__ = ["DryRun", "measured_rate", "plan_dry_run"]
 

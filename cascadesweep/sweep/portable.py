@@ -28,7 +28,7 @@ member name and size is checked before anything is read, and a zip with any
 member no export writes is refused whole. Then each run is checked on its
 own: its members streamed under the sizes its marker declares, every SHA-256
 against the manifest and the marker, its marker and Zarr metadata against the
-store's models (:mod:`cascadesweep.sweep.run_meta`), its data opened and
+store's models (:mod:`cascadesweep.storage.run_meta`), its data opened and
 its summary recomputed; with ``verify`` a sample is re-simulated and compared
 bit for bit (:mod:`cascadesweep.sweep.reproduce`). A run that fails is refused
 by name and the others import; each accepted run is written through the
@@ -54,6 +54,9 @@ from cascadesweep.errors import StoreError
 from cascadesweep.kernels import RESULTS_VERSION
 from cascadesweep.messages import with_progress
 from cascadesweep.params import SCHEMA_VERSION, SimulationParams
+from cascadesweep.storage.backend import COMPLETE, MARKER_ATTR, RUNS
+from cascadesweep.storage.run_meta import group_problems, marker_problems
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.archive import (
     EXPORT_ATTR,
     EXPORT_FORMAT,
@@ -70,8 +73,7 @@ from cascadesweep.sweep.reproduce import (
     resimulate_problems,
     run_params,
 )
-from cascadesweep.sweep.run_meta import catalogue_problems, group_problems, marker_problems
-from cascadesweep.sweep.store import COMPLETE, MARKER_ATTR, RUNS, RunStore
+from cascadesweep.sweep.stored import catalogue_problems
 
 __all__ = ["ExportReport", "ImportReport", "VerifyPlan", "export_runs", "import_runs"]
 

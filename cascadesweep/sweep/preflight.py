@@ -151,7 +151,7 @@ def check_store(cfg: SweepConfig) -> list[str]:
     protocol is usable here, then one empty probe object is written and removed
     under its root, which proves the endpoint, the bucket and the credentials.
     """
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     try:
         check_output_location(cfg.store, "store", exists_ok=True)

@@ -21,9 +21,10 @@ from typing import Any
 from pydantic import ValidationError
 
 from cascadesweep.params import SimulationParams
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.plan import make_spec, run_key
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import store_run
 
 __all__ = ["choose_sample", "provenance_record", "resimulate_problems", "run_params"]
 
@@ -116,7 +117,7 @@ def resimulate_problems(
 
     ds = simulate(params, run_key=key)
     with tempfile.TemporaryDirectory(prefix="cascadesweep-verify-") as tmp:
-        fresh = RunStore(f"{tmp}/check.zarr").write_run(key, ds)["files"]
+        fresh = store_run(RunStore(f"{tmp}/check.zarr"), key, ds)["files"]
     differ = sorted(
         rel
         for rel, data in files.items()

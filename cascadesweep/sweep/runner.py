@@ -34,9 +34,11 @@ from typing import Any
 from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, StoreError
 from cascadesweep.model import SimulationParams
+from cascadesweep.storage.store import RunStore
+from cascadesweep.summary import run_summary
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.plan import RunSpec, plan_group, plan_runs, summarize_cells
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import verify_run_summary
 from cascadesweep.sweep.tracking import SweepTracker
 from cascadesweep.sweep.tracking_thread import BackgroundTracker, store_counts
 
@@ -156,16 +158,22 @@ def execute_run(
     return {**summary, "rewritten": True} if rewritten else summary
 
 
+def _verified(store: RunStore, key: str, *, summary: bool) -> bool:
+    """The run's digests match (and, with ``summary``, so does its recomputed summary)."""
+    return verify_run_summary(store, key) if summary else store.verify_run(key)
+
+
 def _write_or_keep(store: RunStore, key: str, ds: Any, lease: Any) -> dict[str, Any] | str:
     """The run's marker, or the last write error (the run then kept in :data:`_UNWRITTEN`)."""
+    summary = run_summary(key, ds)
     for wait in WRITE_RETRY_S:
         try:
-            return store.write_run(key, ds)
+            return store.write_run(key, ds, summary)
         except StoreError:
             lease.renew()
             time.sleep(wait)
     try:
-        return store.write_run(key, ds)
+        return store.write_run(key, ds, summary)
     except StoreError as exc:
         if len(_UNWRITTEN) < UNWRITTEN_MAX:
             _UNWRITTEN[key] = ds
@@ -255,7 +263,7 @@ def run_sweep(
     if verify or store.local:
         # Local stores are always checked (it costs a read of the store); a run whose
         # files do not match its marker is repaired by recomputing it.
-        bad = sorted(k for k in summaries if not store.verify_run(k, summary=verify))
+        bad = sorted(k for k in summaries if not _verified(store, k, summary=verify))
         for key in bad:
             store.invalidate(key)
             del summaries[key]

@@ -44,7 +44,7 @@ import fsspec
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import HIST_POINTS, Q_GRID, STATS_VERSION, TOP, RunStats
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.storage.store import RunStore
 
 __all__ = ["STATS", "STATS_ATTR", "StatsCache", "entry_digest", "entry_name"]
 
@@ -148,16 +148,16 @@ class StatsCache:
         """Delete the entries of runs that are no longer complete and of other versions.
 
         ``complete`` is the set of complete run keys
-        (:meth:`~cascadesweep.sweep.store.RunStore.complete_keys`). An entry of
+        (:meth:`~cascadesweep.storage.store.RunStore.complete_keys`). An entry of
         a recomputed run is replaced when next read, so only these two kinds
         outlive their use. Returns the number of entries deleted; the runs are
         never touched.
         """
         version = f"v{STATS_VERSION}-"
         n = 0
-        for key in self.store._children(STATS):  # the store's own listing
+        for key in self.store.children(STATS):  # the store's own listing
             gone = key not in complete
-            for entry in self.store._children(STATS, key):
+            for entry in self.store.children(STATS, key):
                 if gone or not entry.startswith(version):
                     self._remove(self._path(key, entry))
                     n += 1
@@ -173,10 +173,10 @@ class StatsCache:
         """
         bad = []
         version = f"v{STATS_VERSION}-"
-        for key in self.store._children(STATS):
+        for key in self.store.children(STATS):
             if keys is not None and key not in keys:
                 continue
-            for name in self.store._children(STATS, key):
+            for name in self.store.children(STATS, key):
                 if not name.startswith(version):
                     continue
                 try:

@@ -24,11 +24,12 @@ from sweep_helpers import write_sweep
 
 from cascadesweep.analysis.run_stats import STATS_VERSION
 from cascadesweep.jobs.aggregate import run_aggregate
+from cascadesweep.storage.backend import RUNS
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.cluster import open_client
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.runner import run_sweep
 from cascadesweep.sweep.stats_cache import STATS, STATS_ATTR, entry_name
-from cascadesweep.sweep.store import RUNS, RunStore
 
 pytestmark = pytest.mark.integration
 

@@ -16,9 +16,9 @@ import yaml
 from process_helpers import wait_until
 from sweep_helpers import mlflow_search, n_workers, rest_metrics, rest_tags
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.compose, pytest.mark.timeout(900)]
 

@@ -40,11 +40,11 @@ from sweep_helpers import (
     write_sweep,
 )
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.cluster import open_client
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
 from cascadesweep.sweep.runner import run_sweep
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = pytest.mark.integration
 

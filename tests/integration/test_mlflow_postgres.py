@@ -27,10 +27,10 @@ from process_helpers import wait_until
 from sweep_helpers import BIN, cli, mlflow_search, rest_metrics, rest_tags, write_sweep
 
 from cascadesweep.jobs.aggregate import exponents_paths
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
 from cascadesweep.sweep.preflight import check_tracking_database
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.timeout(900)]
 

@@ -43,9 +43,9 @@ from sweep_helpers import (
 )
 
 from cascadesweep.errors import StoreError
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
 

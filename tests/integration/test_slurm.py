@@ -18,9 +18,9 @@ import yaml
 from process_helpers import listening_addresses, tree_pids, wait_until
 from sweep_helpers import BIN, assert_same_run, cli, reference_store, stored_keys, write_sweep
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.slurm, pytest.mark.timeout(600)]
 

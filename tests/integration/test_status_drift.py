@@ -5,8 +5,8 @@ from __future__ import annotations
 from sweep_helpers import cli, write_sweep
 
 from cascadesweep.analysis.stationarity import cell_drifts, drift_label
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.store import RunStore
 
 
 def test_status_drift_column_is_the_pooled_block_drift(tmp_path):

@@ -25,9 +25,9 @@ from pathlib import Path
 import pytest
 from sweep_helpers import BIN, cli, write_sweep
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = pytest.mark.integration
 
@@ -43,7 +43,7 @@ import json, resource, sys
 from cascadesweep.sweep import runner
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.storage.store import RunStore
 
 cfg = load_sweep(sys.argv[1])
 RunStore(cfg.store).ensure(sweep=cfg.name)  # what the submitting client does

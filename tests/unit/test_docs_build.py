@@ -101,7 +101,7 @@ def test_the_api_reference_renders_the_docstrings(site):
     assert 'id="cascadesweep.model.simulate"' in model
     assert 'id="cascadesweep.model.make_params"' in model
     store = (site / "reference" / "api" / "store" / "index.html").read_text()
-    assert 'id="cascadesweep.sweep.store.RunStore.load_catalogue"' in store
+    assert 'id="cascadesweep.storage.store.RunStore.load_catalogue"' in store
     # the docstrings' reST became Markdown: roles links or code, simple tables tables
     for page in (site / "reference" / "api").rglob("*.html"):
         html = page.read_text()

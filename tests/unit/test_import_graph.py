@@ -37,6 +37,8 @@ LAYER_OF_TOP = {
     "io": "io",
     "recording": "recording",
     "analysis": "analysis",
+    "storage": "storage",
+    "summary": "summary",
     "sweep": "sweep",
     "plots": "plots",
     "jobs": "jobs",
@@ -50,9 +52,26 @@ MAY_IMPORT = {
     "io": {"core", "io"},
     "recording": {"core", "kernels", "model", "io", "recording"},  # model runs -> movement files
     "analysis": {"core", "kernels", "model", "io", "analysis"},
-    "sweep": {"core", "kernels", "model", "io", "analysis", "sweep"},  # e.g. selection counts
+    # files, markers and leases only: a run's summary arrives ready (never analysis code)
+    "storage": {"core", "kernels", "model", "io", "storage"},
+    # a run's summary, computed from its catalogue (pure analysis) in the marker's format
+    "summary": {"core", "kernels", "model", "io", "analysis", "storage", "summary"},
+    # e.g. selection counts
+    "sweep": {"core", "kernels", "model", "io", "analysis", "storage", "summary", "sweep"},
     "plots": {"core", "kernels", "model", "io", "analysis", "plots"},
-    "jobs": {"core", "kernels", "model", "io", "recording", "analysis", "sweep", "plots", "jobs"},
+    "jobs": {
+        "core",
+        "kernels",
+        "model",
+        "io",
+        "recording",
+        "analysis",
+        "storage",
+        "summary",
+        "sweep",
+        "plots",
+        "jobs",
+    },
     "cli": {
         "core",
         "kernels",
@@ -60,6 +79,8 @@ MAY_IMPORT = {
         "io",
         "recording",
         "analysis",
+        "storage",
+        "summary",
         "sweep",
         "plots",
         "jobs",
@@ -168,6 +189,28 @@ def test_analysis_imports_no_store_no_jobs_no_plots_no_cli():
     assert not found, "analysis must stay pure:\n" + "\n".join(found)
 
 
+def test_storage_imports_no_analysis_no_sweep_no_jobs_no_cli():
+    """The store writes and checks bytes; what a run's summary says is computed above it."""
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
+        for mod, path in MODULES.items()
+        if mod.startswith("cascadesweep.storage")
+        for name, line in imports(path)
+        if name.startswith(
+            (
+                "cascadesweep.analysis",
+                "cascadesweep.summary",
+                "cascadesweep.sweep",
+                "cascadesweep.jobs",
+                "cascadesweep.plots",
+                "cascadesweep.cli",
+            )
+        )
+        or name.split(".")[0] in ("mlflow", "matplotlib", "dask", "distributed")
+    ]
+    assert not found, "storage must stay below analysis and the services:\n" + "\n".join(found)
+
+
 @pytest.mark.parametrize(
     ("library", "allowed"),
     [
@@ -214,7 +257,7 @@ def test_no_package_file_is_too_long():
 def test_the_graph_reader_sees_lazy_and_type_checking_imports():
     """The checks above could not fail if the reader missed imports: it must see these."""
     seen = {name for name, _ in imports(MODULES["cascadesweep.jobs.aggregate"])}
-    assert "cascadesweep.sweep.store" in seen  # imported inside run_aggregate
+    assert "cascadesweep.storage.store" in seen  # imported inside run_aggregate
     assert "cascadesweep.plots.scaling" in seen  # imported inside a helper
     assert "numba" in {name for name, _ in imports(MODULES["cascadesweep.kernels.cells"])}
     edges = internal_edges()

@@ -20,8 +20,10 @@ from cascadesweep.analysis.problems import ProblemCode
 from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law
 from cascadesweep.cli import app
 from cascadesweep.jobs.aggregate import ROLE_AGGREGATE, exponents_paths
+from cascadesweep.storage.backend import COMPLETE
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.store import COMPLETE, RunStore
+from cascadesweep.sweep.stored import store_run
 
 ETA = 0.2
 RULES = (2.5, 2.8)
@@ -77,7 +79,7 @@ def sweep(tmp_path: Path) -> Path:
         rules=[f"c{c:g}" for c in RULES],
     )
     for ds in cats:
-        store.write_run(ds.attrs["run_key"], ds)
+        store_run(store, ds.attrs["run_key"], ds)
     # run agg-0 (L=8) loses its marker: incomplete, must be ignored; L=128 is off the grid
     shutil.rmtree(Path(cfg.store) / COMPLETE / "agg-0")
     return path

@@ -13,9 +13,10 @@ from typer.testing import CliRunner
 from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law, with_perturbations
 from cascadesweep.cli import app
 from cascadesweep.jobs.aggregate import ROLE_AGGREGATE, exponents_paths
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import store_run
 from tests.fixtures.bad_input import invoke
 
 ETA, RULES, PERIOD = 0.2, (2.5,), 50
@@ -43,7 +44,7 @@ def sweep(tmp_path_factory) -> Path:
         extra_attrs={"threshold_factors": list(RULES), "steps": PERIOD * 1500},
         key_prefix="d", rules=[f"c{c:g}" for c in RULES],
     ):  # fmt: skip
-        store.write_run(ds.attrs["run_key"], ds)
+        store_run(store, ds.attrs["run_key"], ds)
     return path
 
 

@@ -19,9 +19,10 @@ import yaml
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.synthetic import to_catalogues, truncated_power_law, with_perturbations
 from cascadesweep.jobs.aggregate import run_aggregate
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import store_run
 
 ETA, RULES, PERIOD = 0.2, (2.5, 2.8), 100
 
@@ -68,7 +69,7 @@ def sweep(tmp_path_factory) -> Path:
         extra_attrs={"threshold_factors": list(RULES), "steps": PERIOD * 4000},
         key_prefix="st", rules=[f"c{c:g}" for c in RULES],
     ):  # fmt: skip
-        store.write_run(ds.attrs["run_key"], ds)
+        store_run(store, ds.attrs["run_key"], ds)
     return path
 
 

@@ -10,8 +10,9 @@ import pytest
 
 from cascadesweep.jobs.report import PAPER_TABLE_I, build_report
 from cascadesweep.model import NoiseFloorWarning, make_params, simulate
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.plan import run_key
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import store_run
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +33,7 @@ def store(tmp_path_factory):
             warnings.simplefilter("ignore", NoiseFloorWarning)
             p = make_params(steps=250 * 24, warmup=1000, trace_frames=1000, **spec)
         key = run_key(p)
-        st.write_run(key, simulate(p, run_key=key))
+        store_run(st, key, simulate(p, run_key=key))
     return str(path)
 
 

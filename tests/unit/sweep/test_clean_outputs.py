@@ -12,9 +12,9 @@ from sweep_helpers import write_sweep
 from typer.testing import CliRunner
 
 from cascadesweep.cli import app
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.runner import remove_empty_work_dirs, run_sweep
-from cascadesweep.sweep.store import RunStore
 
 
 def test_a_simulate_store_opens_in_xarray_without_a_warning(tmp_path):

@@ -211,15 +211,16 @@ def test_the_harness_counts_every_zip_and_all_are_clear(tmp_path: Path) -> None:
 
 
 def test_one_bad_run_is_refused_by_name_and_the_other_imports(tmp_path: Path) -> None:
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.sweep.stored import verify_run_summary
 
     out = run_case(_case("inf", _edit_summary(eta=float("inf")), "", ""), tmp_path)
     bad, good = keys_of(read_members(base_export()))
     assert out.code == 2 and f"run {bad} refused" in out.message, out.explain()
     assert "imported 1 runs" in out.message
     store = RunStore(load_sweep(tmp_path / "sweep.yaml").store)
-    assert store.complete_keys() == {good} and store.verify_run(good, summary=True)
+    assert store.complete_keys() == {good} and verify_run_summary(store, good)
     assert not (Path(store.url) / "runs" / bad).exists()
     assert not any(store.writes_dir.iterdir())  # nothing half-written left behind
 
@@ -250,9 +251,9 @@ def test_a_declared_bomb_is_refused_before_it_is_read(tmp_path: Path) -> None:
     import tracemalloc
     import zlib
 
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.archive import ExportError
     from cascadesweep.sweep.portable import import_runs
-    from cascadesweep.sweep.store import RunStore
 
     members = read_members(base_export())
     key = keys_of(members)[0]
@@ -281,8 +282,8 @@ def test_a_member_larger_than_its_marker_says_is_never_read_whole(tmp_path: Path
     """16 MiB under a name whose marker lists 100 bytes: the run is refused, memory bounded."""
     import tracemalloc
 
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.portable import import_runs
-    from cascadesweep.sweep.store import RunStore
 
     def grow(m: dict[str, bytes], folder: Path) -> None:
         key = keys_of(m)[0]
@@ -305,7 +306,7 @@ def test_a_member_larger_than_its_marker_says_is_never_read_whole(tmp_path: Path
 
 def test_a_symlink_inside_the_store_cannot_redirect_a_delete_or_a_write(tmp_path: Path) -> None:
     from cascadesweep.errors import StoreError
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     members = read_members(base_export())
     key = keys_of(members)[0]
@@ -329,7 +330,7 @@ def test_a_symlink_inside_the_store_cannot_redirect_a_delete_or_a_write(tmp_path
 
 def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -> None:
     """Avalanche sizes x7 with every digest recomputed: only --verify-physics catches it."""
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     members = read_members(base_export())
     forged_key = keys_of(members)[0]
@@ -346,7 +347,7 @@ def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -
         if path.is_file():
             members[prefix + path.relative_to(folder).as_posix()] = path.read_bytes()
     assert members[prefix + "size/c/0"] != files["size/c/0"]
-    from cascadesweep.sweep.summary import run_summary
+    from cascadesweep.summary import run_summary
 
     marker = marker_of(members, forged_key)  # the forger recomputes the summary too
     marker["summary"] = {**run_summary(forged_key, source._open(forged_key)), "kernel_seconds": 1.0}
@@ -388,7 +389,7 @@ def test_verify_fraction_needs_verify_physics_and_a_share(tmp_path: Path) -> Non
 def test_store_option_imports_into_another_store(tmp_path: Path) -> None:
     from bad_input import invoke
 
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     write_sweep(tmp_path)
     code, output, _ = invoke(

@@ -4,7 +4,7 @@ import json
 import os
 import time
 
-from cascadesweep.sweep.lease import UNREADABLE_GRACE_S, claim_lease, lease_is_stale
+from cascadesweep.storage.lease import UNREADABLE_GRACE_S, claim_lease, lease_is_stale
 
 
 def test_a_lease_is_created_with_its_content(tmp_path):

@@ -6,8 +6,8 @@ import os
 import time
 from pathlib import Path
 
-from cascadesweep.sweep.lease import UNREADABLE_GRACE_S
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.storage.lease import UNREADABLE_GRACE_S
+from cascadesweep.storage.store import RunStore
 
 
 def test_stray_lease_files_are_removed_and_fresh_ones_kept(tmp_path: Path) -> None:

@@ -12,9 +12,10 @@ import yaml
 
 from cascadesweep.cli import main
 from cascadesweep.model import simulate
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.sweep.stored import store_run, verify_run_summary
 
 SWEEP = {
     "name": "porttest",
@@ -43,7 +44,7 @@ def computed(tmp_path_factory) -> Path:
     cfg = load_sweep(path)
     store = RunStore(cfg.store)
     for spec in plan_runs(cfg):
-        store.write_run(spec.key, simulate(spec.params, run_key=spec.key))
+        store_run(store, spec.key, simulate(spec.params, run_key=spec.key))
     return path
 
 
@@ -83,7 +84,7 @@ def test_export_then_import_into_an_empty_store_gives_the_same_runs(computed, tm
     a, b = RunStore(load_sweep(computed).store), RunStore(load_sweep(target).store)
     assert a.complete_keys() == b.complete_keys()
     for key in a.complete_keys():
-        assert b.verify_run(key, summary=True)
+        assert verify_run_summary(b, key)
         xr.testing.assert_identical(a.open_run(key), b.open_run(key))
     # status reads the same counts from both
     s1, s2 = _cli("status", str(computed)).output, _cli("status", str(target)).output
@@ -107,7 +108,7 @@ def test_import_adds_only_the_missing_runs(computed, tmp_path):
     cfg = load_sweep(target)
     store = RunStore(cfg.store)
     first = plan_runs(cfg)[0]
-    store.write_run(first.key, simulate(first.params, run_key=first.key))
+    store_run(store, first.key, simulate(first.params, run_key=first.key))
     before = (Path(cfg.store) / "complete" / first.key / "zarr.json").read_bytes()
     res = _cli("import", str(out), str(target))
     assert res.exit_code == 0, res.output

@@ -10,8 +10,12 @@ from typing import Any
 import pytest
 from hostile_zips import base_export, keys_of, marker_of, read_members
 
-from cascadesweep.sweep.run_meta import array_meta_problems, group_problems, marker_problems
-from cascadesweep.sweep.summary import summary_digest
+from cascadesweep.storage.run_meta import (
+    array_meta_problems,
+    group_problems,
+    marker_problems,
+    summary_digest,
+)
 
 ARRAY = {
     "zarr_format": 3,
@@ -93,7 +97,7 @@ def test_the_real_group_is_valid() -> None:
 
 def test_a_poisoned_marker_in_a_store_makes_its_run_invisible(tmp_path: Path) -> None:
     """A store imported by an older version keeps working: the run is recomputed on submit."""
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     members = read_members(base_export())
     key = keys_of(members)[0]

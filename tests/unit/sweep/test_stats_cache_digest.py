@@ -18,9 +18,9 @@ from hostile_zips import base_export, write_sweep
 @pytest.fixture
 def imported(tmp_path: Path) -> Path:
     """A sweep file whose store holds the tiny export's two runs."""
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.portable import import_runs
-    from cascadesweep.sweep.store import RunStore
 
     sweep = write_sweep(tmp_path)
     report = import_runs(base_export(), RunStore(load_sweep(sweep).store))
@@ -37,9 +37,9 @@ def _edit_power(path: Path, factor: float) -> None:
 
 def test_an_edited_entry_is_recomputed_and_said_so(imported: Path) -> None:
     from cascadesweep.jobs.run_stats import prune_cache, run_stats_task
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.stats_cache import StatsCache
-    from cascadesweep.sweep.store import RunStore
 
     store = RunStore(load_sweep(imported).store)
     key = sorted(store.complete_keys())[0]
@@ -65,9 +65,9 @@ def test_an_edited_entry_is_recomputed_and_said_so(imported: Path) -> None:
 
 def test_status_verify_checks_the_cache(imported: Path) -> None:
     from cascadesweep.jobs.run_stats import run_stats_task
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
     from cascadesweep.sweep.stats_cache import StatsCache
-    from cascadesweep.sweep.store import RunStore
 
     store = RunStore(load_sweep(imported).store)
     key = sorted(store.complete_keys())[0]

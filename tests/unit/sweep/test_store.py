@@ -18,7 +18,8 @@ import xarray as xr
 from sweep_helpers import group_files
 
 from cascadesweep.errors import StoreError
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.storage.store import RunStore
+from cascadesweep.sweep.stored import store_run
 
 CATALOGUE_SRC = """
 import numpy as np
@@ -59,7 +60,7 @@ def store(request, tmp_path):
 
 def test_roundtrip_and_summary(store):
     ds = make(1)
-    marker = store.write_run("k0001", ds)
+    marker = store_run(store, "k0001", ds)
     assert store.complete_keys() == {"k0001"}
     back = store.open_run("k0001")
     xr.testing.assert_identical(back, ds)
@@ -68,21 +69,21 @@ def test_roundtrip_and_summary(store):
     assert s["L"] == 12 and s["seed"] == 1 and s["particle_updates"] == 144 * 1100
     assert store.summaries() == {"k0001": s}
     # idempotent: a second write of a complete key writes nothing and returns the marker
-    assert store.write_run("k0001", make(1, kernel_seconds=9.0)) == marker
+    assert store_run(store, "k0001", make(1, kernel_seconds=9.0)) == marker
 
 
 def test_content_digest_ignores_timings_only(store):
-    a = store.write_run("a", make(3, kernel_seconds=0.1))
-    b = store.write_run("b", make(3, kernel_seconds=7.0))
+    a = store_run(store, "a", make(3, kernel_seconds=0.1))
+    b = store_run(store, "b", make(3, kernel_seconds=7.0))
     ds = make(3)
     ds["size"].values[0] += 1
-    c = store.write_run("c", ds)
+    c = store_run(store, "c", ds)
     assert a["content_sha256"] == b["content_sha256"] != c["content_sha256"]
 
 
 def test_load_catalogue_concatenates_complete_runs(store):
     for seed in range(3):
-        store.write_run(f"k{seed:04d}", make(seed))
+        store_run(store, f"k{seed:04d}", make(seed))
     table, runs = store.load_catalogue()
     assert table.sizes["avalanche"] == 3 * 80
     assert sorted(set(table["seed"].values.tolist())) == [0, 1, 2]
@@ -96,12 +97,12 @@ def test_load_catalogue_concatenates_complete_runs(store):
 def test_torn_groups_are_invisible_and_replaced(tmp_path):
     root = tmp_path / "s.zarr"
     store = RunStore(root)
-    store.write_run("good", make(1))
+    store_run(store, "good", make(1))
     # A crash between making the group visible and writing its marker leaves this:
     shutil.copytree(root / "runs" / "good", root / "runs" / "torn")
     # A crash in the middle of an object-store upload leaves a group missing files and a
     # marker that does not match (simulated by truncating a chunk after marking):
-    store.write_run("cut", make(2))
+    store_run(store, "cut", make(2))
     chunk = root / "runs" / "cut" / "size" / "c" / "0"
     chunk.write_bytes(chunk.read_bytes()[:-3])
     assert store.complete_keys() == {"good"}
@@ -112,14 +113,14 @@ def test_torn_groups_are_invisible_and_replaced(tmp_path):
     table, _ = store.load_catalogue()
     assert table.sizes["avalanche"] == 80  # only the good run is read
     # writing the key again replaces the torn group with a complete one
-    store.write_run("cut", make(2))
+    store_run(store, "cut", make(2))
     assert store.complete_keys() == {"good", "cut"}
     xr.testing.assert_identical(store.open_run("cut"), make(2))
 
 
 def test_same_size_corruption_is_never_read(tmp_path):
     store = RunStore(tmp_path / "s.zarr")
-    store.write_run("k", make(4))
+    store_run(store, "k", make(4))
     chunk = tmp_path / "s.zarr" / "runs" / "k" / "duration" / "c" / "0"
     data = bytearray(chunk.read_bytes())
     data[-1] ^= 0xFF
@@ -138,7 +139,7 @@ def test_concurrent_writers_of_one_key_leave_one_complete_group(tmp_path):
 
     def write():
         try:
-            RunStore(tmp_path / "s.zarr").write_run("k", ds)
+            store_run(RunStore(tmp_path / "s.zarr"), "k", ds)
         except BaseException as exc:  # pragma: no cover - reported below
             errors.append(exc)
 
@@ -176,7 +177,7 @@ def test_reader_never_sees_a_partial_run_while_a_writer_works(tmp_path):
     t.start()
     writer = RunStore(root)
     for seed in range(8):
-        writer.write_run(f"k{seed:04d}", make(seed))
+        store_run(writer, f"k{seed:04d}", make(seed))
     done.set()
     t.join()
     assert not failures
@@ -189,9 +190,10 @@ def test_a_writer_killed_mid_write_leaves_only_complete_runs(tmp_path):
     script = tmp_path / "writer.py"
     script.write_text(
         CATALOGUE_SRC
-        + "\nimport sys\nfrom cascadesweep.sweep.store import RunStore\n"
+        + "\nimport sys\nfrom cascadesweep.storage.store import RunStore\n"
+        + "from cascadesweep.sweep.stored import store_run\n"
         + "st = RunStore(sys.argv[1])\nprint('ready', flush=True)\n"
-        + "for seed in range(400):\n    st.write_run(f'k{seed:04d}', make(seed))\n"
+        + "for seed in range(400):\n    store_run(st, f'k{seed:04d}', make(seed))\n"
     )
     proc = subprocess.Popen([sys.executable, str(script), str(root)], stdout=subprocess.PIPE)
     assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
@@ -212,11 +214,11 @@ def test_a_writer_killed_mid_write_leaves_only_complete_runs(tmp_path):
     assert set(store.torn_keys()) | set(complete) == set(os.listdir(root / "runs")) - {"zarr.json"}
     # re-writing every key completes the store; identical content to a clean write
     for seed in range(len(complete) + 2):
-        store.write_run(f"k{seed:04d}", make(seed))
+        store_run(store, f"k{seed:04d}", make(seed))
     clean = RunStore(tmp_path / "clean.zarr")
     for seed in range(len(complete) + 2):
         key = f"k{seed:04d}"
-        clean.write_run(key, make(seed))
+        store_run(clean, key, make(seed))
         a = group_files(root, key)
         b = group_files(tmp_path / "clean.zarr", key)
         assert a == b
@@ -227,7 +229,7 @@ def test_marker_is_a_zarr_group_and_the_store_walks_without_warnings(tmp_path):
     import zarr
 
     store = RunStore(tmp_path / "s.zarr")
-    store.write_run("k", make(6))
+    store_run(store, "k", make(6))
     root = zarr.open_group(str(tmp_path / "s.zarr"), mode="r")
     names = {name for name, _ in root.members(max_depth=None)}
     assert {"runs", "complete", "runs/k", "complete/k", "runs/k/size"} <= names
@@ -240,7 +242,7 @@ def test_store_error_on_unwritable_location(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     with pytest.raises(StoreError, match="cannot write run"):
-        RunStore(blocker / "s.zarr").write_run("k", make(1))
+        store_run(RunStore(blocker / "s.zarr"), "k", make(1))
 
 
 def test_clean_temporaries_removes_only_old_ones(tmp_path):
@@ -258,5 +260,5 @@ def test_clean_temporaries_removes_only_old_ones(tmp_path):
 def test_file_url_is_a_local_store(tmp_path):
     store = RunStore(f"file://{tmp_path / 's.zarr'}")
     assert store.local
-    store.write_run("k", make(1))
+    store_run(store, "k", make(1))
     assert (Path(tmp_path) / "s.zarr" / "runs" / "k" / "zarr.json").exists()

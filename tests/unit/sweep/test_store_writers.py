@@ -14,7 +14,9 @@ import pytest
 import xarray as xr
 
 from cascadesweep.catalogue import build_catalogue
-from cascadesweep.sweep.store import RunStore, summary_digest
+from cascadesweep.storage.run_meta import summary_digest
+from cascadesweep.storage.store import RunStore
+from cascadesweep.sweep.stored import store_run, verify_run_summary
 
 
 def make(seed: int, kernel_seconds: float = 0.25) -> xr.Dataset:
@@ -58,8 +60,8 @@ def _files(root: Path, key: str) -> dict[str, bytes]:
 def test_same_key_same_bytes_whatever_the_timings(tmp_path):
     """Timings and versions go to the marker: two computations write identical groups."""
     a, b = RunStore(tmp_path / "a.zarr"), RunStore(tmp_path / "b.zarr")
-    a.write_run("k", make(3, kernel_seconds=1.0))
-    b.write_run("k", make(3, kernel_seconds=7.5))
+    store_run(a, "k", make(3, kernel_seconds=1.0))
+    store_run(b, "k", make(3, kernel_seconds=7.5))
     assert _files(tmp_path / "a.zarr", "k") == _files(tmp_path / "b.zarr", "k")
     # ... and reading puts the timings back, from the marker
     assert a.open_run("k").attrs["kernel_seconds"] == 1.0
@@ -73,13 +75,15 @@ WRITER = textwrap.dedent(
     import sys, time
     sys.path.insert(0, {tests!r})
     from test_store_writers import make
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.stored import store_run, verify_run_summary
+    from cascadesweep.sweep.stored import store_run
     store = RunStore(sys.argv[1])
     me = int(sys.argv[2])
     while time.time() < float(sys.argv[3]):
         time.sleep(0.001)
     for key in range(20):
-        store.write_run(f"k{{key:03d}}", make(key, kernel_seconds=0.1 + me))
+        store_run(store, f"k{{key:03d}}", make(key, kernel_seconds=0.1 + me))
     """
 )
 
@@ -107,7 +111,7 @@ def test_racing_writer_processes_of_the_same_keys_all_verify(tmp_path):
     assert [p.returncode for p in procs] == [0] * 6, errors
     store = RunStore(root)
     assert store.complete_keys() == {f"k{k:03d}" for k in range(20)}
-    assert all(store.verify_run(k, summary=True) for k in store.complete_keys())
+    assert all(verify_run_summary(store, k) for k in store.complete_keys())
     assert os.listdir(store.writes_dir) == []
     for k in range(20):
         xr.testing.assert_equal(store.open_run(f"k{k:03d}")[["size"]], make(k)[["size"]])
@@ -116,7 +120,7 @@ def test_racing_writer_processes_of_the_same_keys_all_verify(tmp_path):
 def test_an_edited_marker_summary_is_not_trusted(tmp_path):
     root = tmp_path / "s.zarr"
     store = RunStore(root)
-    store.write_run("k", make(1))
+    store_run(store, "k", make(1))
     path = root / "complete" / "k" / "zarr.json"
     meta = json.loads(path.read_text())
     marker = meta["attributes"]["cascadesweep_complete"]
@@ -128,7 +132,7 @@ def test_an_edited_marker_summary_is_not_trusted(tmp_path):
     marker["summary_sha256"] = summary_digest(marker["summary"])
     path.write_text(json.dumps(meta))
     assert store.summaries()["k"]["n_avalanches"] == [999, 999]
-    assert store.verify_run("k") and not store.verify_run("k", summary=True)
+    assert store.verify_run("k") and not verify_run_summary(store, "k")
 
 
 def test_a_lease_is_exclusive_and_a_dead_holders_lease_is_taken_over(tmp_path):
@@ -186,7 +190,7 @@ def test_a_schema_1_run_is_still_read_with_rule_labels(tmp_path):
     root = tmp_path / "s.zarr"
     store = RunStore(root)
     ds = make(2)
-    store.write_run("k", ds)
+    store_run(store, "k", ds)
     # rewrite the group as schema 1 wrote it: no rule labels, no index coordinates
     group = root / "runs" / "k"
     old = xr.open_zarr(group, consolidated=False).load()
@@ -245,7 +249,7 @@ def test_two_clients_computing_one_run_compute_it_once(tmp_path, n):
     ]
     flags = [json.loads(p.communicate(timeout=300)[0]) for p in procs]
     assert sorted(flags) == [False, True]
-    assert RunStore(root).verify_run(key, summary=True)
+    assert verify_run_summary(RunStore(root), key)
 
 
 def test_the_store_is_self_describing_and_temporaries_stay_outside(tmp_path):
@@ -256,7 +260,7 @@ def test_the_store_is_self_describing_and_temporaries_stay_outside(tmp_path):
     root = tmp_path / "s.zarr"
     store = RunStore(root)
     store.ensure(sweep="alpha")
-    store.write_run("k", make(1))
+    store_run(store, "k", make(1))
     store.ensure(sweep="beta")
     lease = store.claim("other")  # a lease and a write folder exist beside the store
     assert lease is not None

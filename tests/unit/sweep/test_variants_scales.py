@@ -6,9 +6,9 @@ import pytest
 import yaml
 from sweep_helpers import TINY_SWEEP, cli, write_sweep
 
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
 from cascadesweep.sweep.plan import plan_runs, summarize_cells
-from cascadesweep.sweep.store import RunStore
 
 
 def test_variant_axis_multiplies_the_plan_with_distinct_keys_and_cells(tmp_path):

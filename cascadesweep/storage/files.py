@@ -1,6 +1,6 @@
 """Files of a run group: the digest of its content and durable writes.
 
-Helpers of :mod:`cascadesweep.sweep.store`: :func:`content_digest` digests a
+Helpers of :mod:`cascadesweep.storage.store`: :func:`content_digest` digests a
 group's files (the group's own ``zarr.json`` without its volatile attributes,
 so that two computations of a key agree), and :func:`fsync_tree` /
 :func:`fsync_dir` make a local write durable before it is renamed into place.

@@ -1,8 +1,11 @@
 """The summary a run's completion marker carries: what status, planning and tracking read.
 
-Computed from the run's catalogue when it is stored (:func:`run_summary`), kept
-in the marker with its digest (:func:`summary_digest`), and recomputed from the
-data by ``RunStore.verify_run(key, summary=True)``. Lists are per threshold
+Computed from the run's catalogue (:mod:`cascadesweep.catalogue`) by the code that
+stores it (:func:`run_summary`, handed ready to
+:meth:`~cascadesweep.storage.store.RunStore.write_run`: the store never runs
+analysis code), kept in the marker with its digest
+(:func:`cascadesweep.storage.run_meta.summary_digest`), and recomputed from the
+data by :func:`cascadesweep.sweep.stored.verify_run_summary`. Lists are per threshold
 rule, in the run's rule order (ascending by value). ``since_hist`` and
 ``first_hist`` are the histograms of ``since_perturbation`` from which the
 avalanche selections (:mod:`cascadesweep.analysis.selection`) are counted
@@ -13,8 +16,6 @@ summaries written before the probe lack it and stay valid.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Mapping
 from typing import Any, NotRequired, TypedDict
 
@@ -24,19 +25,15 @@ import xarray as xr
 from cascadesweep.analysis.selection import perturbation_histograms
 from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, block_statistics
 from cascadesweep.params import Variant
+from cascadesweep.storage.run_meta import MAX_SINCE_BINS
 
 __all__ = [
-    "MAX_SINCE_BINS",
     "OPTIONAL_FIELDS",
     "TIMING_FIELDS",
     "RunSummary",
     "run_summary",
     "same_summary",
-    "summary_digest",
 ]
-
-#: Histograms of since_perturbation in a summary hold at most this many bins.
-MAX_SINCE_BINS = 4096
 
 
 class RunSummary(TypedDict):
@@ -136,9 +133,3 @@ def same_summary(fresh: Mapping[str, Any], stored: Mapping[str, Any]) -> bool:
         if name not in stored:
             fresh.pop(name, None)
     return fresh == stored
-
-
-def summary_digest(summary: Mapping[str, Any]) -> str:
-    """SHA-256 of a summary's canonical JSON (kept in the marker beside it)."""
-    text = json.dumps(dict(summary), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()

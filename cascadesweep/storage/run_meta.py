@@ -3,7 +3,7 @@
 A run's marker (``complete/<key>/zarr.json``) and the Zarr metadata of its
 group are JSON that anyone who hands over a store or an export could have
 written. The store reads its own markers through :func:`marker_problems`
-(:meth:`~cascadesweep.sweep.store.RunStore.read_marker`), and an import
+(:meth:`~cascadesweep.storage.store.RunStore.read_marker`), and an import
 checks every run it is given with the same function and with
 :func:`group_problems` before a byte is written:
 
@@ -21,6 +21,8 @@ name every problem of a run at once.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import re
 from collections.abc import Mapping
@@ -28,22 +30,24 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from cascadesweep.sweep.summary import MAX_SINCE_BINS, summary_digest
-
 __all__ = [
     "KEY_PATTERN",
     "MAX_ARRAY_BYTES",
+    "MAX_SINCE_BINS",
     "array_meta_problems",
     "group_problems",
     "is_run_key",
     "is_store_key",
     "marker_problems",
+    "summary_digest",
 ]
 
 #: A run key: the first 24 hex digits of a SHA-256 (:func:`cascadesweep.sweep.plan.run_key`).
 KEY_PATTERN = re.compile(r"[0-9a-f]{24}")
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 _STORE_KEY = re.compile(r"[A-Za-z0-9_-]{1,128}")
+#: Histograms of since_perturbation in a summary hold at most this many bins.
+MAX_SINCE_BINS = 4096
 #: The most bytes one array of a run may expand to when it is opened.
 MAX_ARRAY_BYTES = 8 * 2**30
 #: Beyond this many bytes, an array must be backed by at least 1/MAX_EXPANSION of them.
@@ -58,6 +62,12 @@ NonNegative = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
 Digest = Annotated[str, Field(strict=True, pattern=_SHA256.pattern)]
 Name = Annotated[str, Field(strict=True, max_length=200)]
 Scalar = Int | Finite | Annotated[str, Field(strict=True, max_length=10_000)] | bool | None
+
+
+def summary_digest(summary: Mapping[str, Any]) -> str:
+    """SHA-256 of a summary's canonical JSON (kept in the marker beside it)."""
+    text = json.dumps(dict(summary), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def is_run_key(value: object) -> bool:
@@ -75,7 +85,7 @@ def is_store_key(value: object) -> bool:
 
 
 class _Summary(BaseModel):
-    """:class:`~cascadesweep.sweep.summary.RunSummary`, checked (extra fields allowed)."""
+    """:class:`~cascadesweep.summary.RunSummary`, checked (extra fields allowed)."""
 
     model_config = ConfigDict(extra="allow")
 
@@ -304,43 +314,4 @@ def group_problems(files: Mapping[str, bytes | int]) -> list[str]:
         problems.extend(array_meta_problems(node, meta, arrays.get(node, {})))
     for node in sorted(set(arrays) - set(metas)):
         problems.append(f"{node}: chunks without the array's zarr.json")
-    return problems
-
-
-def catalogue_problems(
-    key: str, files: Mapping[str, bytes], marker: Mapping[str, Any]
-) -> list[str]:
-    """Problems of a run's data: it opens as a valid catalogue and agrees with its marker.
-
-    Call only after :func:`group_problems` found none (that bounds what opening it costs).
-    The summary is recomputed from the data and compared with the marker's (timings
-    excepted), and the content digest with the marker's (unless the run was trimmed).
-    """
-    import xarray as xr
-    from zarr.core.buffer import cpu
-    from zarr.storage import MemoryStore
-
-    from cascadesweep.catalogue import upgrade_catalogue
-    from cascadesweep.sweep.files import content_digest
-    from cascadesweep.sweep.summary import run_summary, same_summary
-
-    mem = MemoryStore({rel: cpu.Buffer.from_bytes(data) for rel, data in files.items()})
-    try:
-        with xr.open_zarr(mem, consolidated=False, zarr_format=3) as opened:
-            ds = upgrade_catalogue(opened.load())
-        fresh = dict(run_summary(key, ds))
-    except Exception as exc:  # hostile bytes past the header checks: say what broke
-        text = " ".join(str(exc).split())[:300]
-        return [f"its data cannot be read as a catalogue ({type(exc).__name__}: {text})"]
-    problems = []
-    if not same_summary(fresh, marker["summary"]):
-        stored = marker["summary"]
-        differ = sorted(
-            k
-            for k in set(fresh) | set(stored)
-            if k != "kernel_seconds" and fresh.get(k) != stored.get(k)
-        )
-        problems.append(f"its marker's summary disagrees with its data in {differ}")
-    if not marker.get("trimmed") and content_digest(files) != marker.get("content_sha256"):
-        problems.append("its content_sha256 does not match its files")
     return problems
