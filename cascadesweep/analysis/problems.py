@@ -30,6 +30,7 @@ __all__ = [
     "is_reliable",
     "join_codes",
     "join_messages",
+    "unreliable_reasons",
 ]
 
 
@@ -142,6 +143,15 @@ class Problem:
 def is_reliable(problems: Iterable[Problem]) -> bool:
     """True when none of ``problems`` is of severity ``"unreliable"``."""
     return not any(p.unreliable for p in problems)
+
+
+def unreliable_reasons(problems: Iterable[Problem]) -> list[tuple[str, str]]:
+    """``(source:code, one-line message)`` of each problem that makes a fit not ``ok``."""
+    return [
+        (f"{p.source}:{p.code}" if p.source else str(p.code), " ".join(p.message.split())[:200])
+        for p in problems
+        if p.unreliable
+    ]
 
 
 def join_messages(problems: Iterable[Problem]) -> str:

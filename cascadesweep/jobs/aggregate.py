@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from cascadesweep.analysis.finite_size import CellAnalysis, aggregate_catalogue
+from cascadesweep.analysis.problems import unreliable_reasons
 from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
@@ -57,7 +58,6 @@ __all__ = [
     "ROLE_AGGREGATE",
     "AggregateReport",
     "exponents_paths",
-    "reasons",
     "run_aggregate",
     "write_exponents",
 ]
@@ -250,27 +250,21 @@ class AggregateReport:
                     + f"; spontaneous left inside <= {row['spontaneous_fraction_max']:.0%}"
                 )
             if cell.status != "ok":
-                out += [f"    reason {code}: {text}" for code, text in reasons(cell)]
+                out += [
+                    f"    reason {code}: {text}" for code, text in unreliable_reasons(cell.problems)
+                ]
         return out
-
-
-def reasons(cell: CellAnalysis) -> list[tuple[str, str]]:
-    """``(source:code, one-line message)`` of each problem that makes a fit not ``ok``."""
-    return [
-        (f"{p.source}:{p.code}" if p.source else str(p.code), " ".join(p.message.split())[:200])
-        for p in cell.problems
-        if p.unreliable
-    ]
 
 
 def _track(
     cfg: Any, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
 ) -> dict[str, str]:
-    from cascadesweep.sweep import tracking as tr
+    from cascadesweep.sweep.tracking import ensure_experiment, get_sweep_run_id
+    from cascadesweep.tracking import client as tr
 
     client = tr.tracking_client(cfg.tracking_uri)
-    exp_id = tr.ensure_experiment(client, cfg)
-    parent = tr.get_sweep_run_id(client, cfg)
+    exp_id = ensure_experiment(client, cfg)
+    parent = get_sweep_run_id(client, cfg)
     assert parent is not None
     existing = tr.child_runs(client, exp_id, parent, ROLE_AGGREGATE)
     provenance = tr.provenance_tags()

@@ -308,8 +308,8 @@ def _distributions_section(
 def _fss_section(
     by_selection: dict[str, SelectionData], out: Path, res: ReportResult, lines: list[str]
 ) -> None:
+    from cascadesweep.analysis.problems import unreliable_reasons
     from cascadesweep.analysis.verdicts import FITS, RULE_TEXT
-    from cascadesweep.jobs.aggregate import reasons
     from cascadesweep.plots import panel_label
     from cascadesweep.plots.scaling import plot_finite_size_scaling, plot_sigma_q
 
@@ -320,7 +320,9 @@ def _fss_section(
         for cell in with_progress(order, f"figures {selection}", unit="cell"):
             variant, eta, lab = cell.variant, cell.eta, cell.rule
             row = {"variant": variant, **cell.row()}
-            row["reasons"] = [list(r) for r in reasons(cell)] if cell.status != "ok" else []
+            row["reasons"] = (
+                [list(r) for r in unreliable_reasons(cell.problems)] if cell.status != "ok" else []
+            )
             row["fits"] = "/".join(str(cell.fits[f]) for f in FITS) if cell.fits else "-"
             # System-wide rearrangements: largest avalanches relative to N = L^2 per L.
             stats = [st for st in data.of(variant, eta, lab) if st.n > 0]

@@ -5,7 +5,7 @@ input before any compute, loads the trajectories (:mod:`cascadesweep.io`),
 runs the analysis (:func:`cascadesweep.analysis.tracks.analyse_tracks` and
 :func:`~cascadesweep.analysis.tracks.fit_track_exponents`), writes the output
 folder all or nothing (:func:`write_track_analysis`) and logs one MLflow run
-(:func:`log_track_analysis`, through :mod:`cascadesweep.sweep.tracking`); a
+(:func:`log_track_analysis`, through :mod:`cascadesweep.tracking.client`); a
 tracking failure only warns (:class:`TrackingWarning`).
 """
 
@@ -195,7 +195,7 @@ def log_track_analysis(
     (artifacts in ``out/mlartifacts``). Returns the run id. Bulk data stay
     in the Zarr stores; MLflow gets their path as a tag.
     """
-    from cascadesweep.sweep.tracking import check_tracking, log_batch, tracking_client
+    from cascadesweep.tracking.client import check_tracking, log_batch, tracking_client
 
     uri = tracking_uri or f"sqlite:///{(out / 'mlflow.db').resolve()}"
     check_tracking(uri)

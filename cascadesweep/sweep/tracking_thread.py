@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from cascadesweep.sweep.outage import HEARTBEAT_S, request_give_up_seconds
 from cascadesweep.sweep.plan import CellStatus, RunSpec
 from cascadesweep.sweep.tracking import SweepTracker
+from cascadesweep.tracking.outage import HEARTBEAT_S, request_give_up_seconds
 
 
 class BackgroundTracker:

@@ -69,7 +69,8 @@ def ui_command(cfg: SweepConfig, port: int = 5000) -> list[str] | None:
     ``ps``): :func:`serve_ui` gives it to the server in its environment
     (``MLFLOW_BACKEND_STORE_URI``, read by ``mlflow server``).
     """
-    from cascadesweep.sweep.tracking import artifact_root, is_http
+    from cascadesweep.sweep.tracking import artifact_root
+    from cascadesweep.tracking.client import is_http
 
     uri = cfg.tracking_uri
     if is_http(uri):

@@ -30,7 +30,8 @@ from sweep_helpers import BIN, HOST, cli, free_port, stop, wait_for_http, write_
 
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.tracking import TAG_ROLE, TAG_STALE, tracking_client
+from cascadesweep.sweep.tracking import TAG_STALE
+from cascadesweep.tracking.client import TAG_ROLE, tracking_client
 
 pytestmark = pytest.mark.integration
 

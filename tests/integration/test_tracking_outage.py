@@ -23,8 +23,8 @@ import pytest
 from sweep_helpers import BIN, free_port, mlflow_cmd, start, stop, wait_for_http, write_sweep
 
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.outage import HTTP_LIMITS, request_give_up_seconds
 from cascadesweep.sweep.plan import plan_runs
+from cascadesweep.tracking.outage import HTTP_LIMITS, request_give_up_seconds
 
 pytestmark = pytest.mark.integration
 

@@ -87,7 +87,7 @@ def test_two_concurrent_first_submits_leave_a_usable_sqlite_store(tmp_path: Path
     _check_database(db)
     synced = cli("sync", str(path), timeout=300)
     assert synced.returncode == 0, synced.stderr
-    from cascadesweep.sweep.tracking import TAG_ROLE, tracking_client
+    from cascadesweep.tracking.client import TAG_ROLE, tracking_client
 
     client = tracking_client(cfg.tracking_uri)
     exp = client.get_experiment_by_name("twice")
@@ -99,7 +99,7 @@ def test_two_concurrent_first_submits_leave_a_usable_sqlite_store(tmp_path: Path
 BUILD_UNDER_A_LIMIT = """
 import resource, sys
 from pathlib import Path
-from cascadesweep.sweep.tracking import create_sqlite_once
+from cascadesweep.tracking.client import create_sqlite_once
 soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
 resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), hard))
 try:
@@ -122,7 +122,7 @@ def test_a_database_creation_cut_short_by_a_full_disk_leaves_no_broken_file(
     assert "refused: OperationalError" in run.stdout, run.stdout + run.stderr[-2000:]
     assert not db.exists()
     assert sorted(p.name for p in db.parent.iterdir()) == ["mlflow.db.lock"]  # no temporaries
-    from cascadesweep.sweep.tracking import tracking_client
+    from cascadesweep.tracking.client import tracking_client
 
     client = tracking_client(f"sqlite:///{db}")  # the next client builds it whole
     assert client.create_experiment("after") is not None

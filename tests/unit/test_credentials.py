@@ -22,7 +22,8 @@ from bad_input import invoke
 
 from cascadesweep.credentials import MASK, redact, redact_data, split_userinfo
 from cascadesweep.errors import TrackingUnavailable
-from cascadesweep.sweep.tracking import SweepTracker, check_tracking
+from cascadesweep.sweep.tracking import SweepTracker
+from cascadesweep.tracking.client import check_tracking
 
 SECRET = "Zq7hunter2"
 

@@ -1,10 +1,11 @@
 """The package's import graph, read from the source with ``ast``: layers run downhill, no cycles.
 
-DESIGN.md, "Layout": cli -> jobs -> analysis, sweep -> model -> kernels;
-kernels stay pure (Numba only there), analysis stays pure (no store, no
-files, no MLflow: it never imports sweep, jobs, plots or the CLI; the sweep
-service may use its pure functions, e.g. the avalanche selection), MLflow
-stays in ``sweep/tracking.py``, figures (matplotlib) in ``plots/``. Every
+README, "Layout": cli -> jobs -> sweep -> summary -> analysis -> model -> kernels, with
+storage and tracking beside: kernels stay pure (Numba only there), analysis stays pure
+(no store, no files, no MLflow: it never imports sweep, jobs, plots or the CLI; the sweep
+service may use its pure functions, e.g. the avalanche selection), storage never imports
+analysis (a run's summary arrives ready), MLflow stays in ``tracking/``, figures
+(matplotlib) in ``plots/``. Every
 import counts, at module level or inside a function (lazy imports are
 dependencies too), ``if TYPE_CHECKING:`` blocks included.
 """
@@ -38,6 +39,7 @@ LAYER_OF_TOP = {
     "recording": "recording",
     "analysis": "analysis",
     "storage": "storage",
+    "tracking": "tracking",
     "summary": "summary",
     "sweep": "sweep",
     "plots": "plots",
@@ -56,8 +58,19 @@ MAY_IMPORT = {
     "storage": {"core", "kernels", "model", "io", "storage"},
     # a run's summary, computed from its catalogue (pure analysis) in the marker's format
     "summary": {"core", "kernels", "model", "io", "analysis", "storage", "summary"},
+    "tracking": {"core", "tracking"},  # MLflow: no sweep file, no store
     # e.g. selection counts
-    "sweep": {"core", "kernels", "model", "io", "analysis", "storage", "summary", "sweep"},
+    "sweep": {
+        "core",
+        "kernels",
+        "model",
+        "io",
+        "analysis",
+        "storage",
+        "summary",
+        "tracking",
+        "sweep",
+    },
     "plots": {"core", "kernels", "model", "io", "analysis", "plots"},
     "jobs": {
         "core",
@@ -68,6 +81,7 @@ MAY_IMPORT = {
         "analysis",
         "storage",
         "summary",
+        "tracking",
         "sweep",
         "plots",
         "jobs",
@@ -81,6 +95,7 @@ MAY_IMPORT = {
         "analysis",
         "storage",
         "summary",
+        "tracking",
         "sweep",
         "plots",
         "jobs",
@@ -215,7 +230,7 @@ def test_storage_imports_no_analysis_no_sweep_no_jobs_no_cli():
     ("library", "allowed"),
     [
         ("numba", "cascadesweep.kernels"),
-        ("mlflow", "cascadesweep.sweep.tracking"),
+        ("mlflow", "cascadesweep.tracking"),
         ("matplotlib", "cascadesweep.plots"),
     ],
 )

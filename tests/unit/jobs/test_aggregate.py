@@ -86,11 +86,12 @@ def sweep(tmp_path: Path) -> Path:
 
 
 def _children(cfg):
-    from cascadesweep.sweep import tracking as tr
+    from cascadesweep.sweep.tracking import get_sweep_run_id
+    from cascadesweep.tracking import client as tr
 
     client = tr.tracking_client(cfg.tracking_uri)
     exp = client.get_experiment_by_name(cfg.name)
-    parent = tr.get_sweep_run_id(client, cfg, create=False)
+    parent = get_sweep_run_id(client, cfg, create=False)
     return client, tr.child_runs(client, exp.experiment_id, parent, ROLE_AGGREGATE)
 
 
@@ -168,7 +169,7 @@ def test_aggregate_cli_end_to_end_and_rerun_replaces(sweep: Path):
     assert res2.exit_code == 0, res2.output
     _, kids2 = _children(cfg)
     assert {k: v.info.run_id for k, v in kids2.items()} == ids
-    from cascadesweep.sweep import tracking as tr
+    from cascadesweep.tracking import client as tr
 
     exp = client.get_experiment_by_name(cfg.name)
     allruns = client.search_runs(

@@ -72,11 +72,12 @@ def test_a_definition_has_its_own_table_keys_and_cache(sweep: Path):
     assert any("-response-w" in e for e in entries)
     assert any("-response-k1g2-w" in e for e in entries)
     # MLflow: two child runs, keyed apart, the definition as params
-    from cascadesweep.sweep import tracking as tr
+    from cascadesweep.sweep.tracking import get_sweep_run_id
+    from cascadesweep.tracking import client as tr
 
     client = tr.tracking_client(cfg.tracking_uri)
     exp = client.get_experiment_by_name(cfg.name)
-    parent = tr.get_sweep_run_id(client, cfg, create=False)
+    parent = get_sweep_run_id(client, cfg, create=False)
     children = tr.child_runs(client, exp.experiment_id, parent, ROLE_AGGREGATE)
     keys = set(children)
     assert f"eta={ETA:g},rule=c2.5,selection=response" in keys

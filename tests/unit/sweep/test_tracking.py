@@ -5,20 +5,18 @@ from __future__ import annotations
 import pytest
 from sweep_helpers import free_port, write_sweep
 
+from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.tracking import (
-    TAG_CELL,
+from cascadesweep.sweep.tracking import TAG_CELL, SweepTracker, get_sweep_run_id
+from cascadesweep.sweep.ui import ui_command
+from cascadesweep.tracking.client import (
     TAG_ROLE,
     TAG_SWEEP,
-    SweepTracker,
-    TrackingUnavailable,
     check_tracking,
-    get_sweep_run_id,
     tracking_client,
     upsert_child_run,
 )
-from cascadesweep.sweep.ui import ui_command
 
 
 def _fake_summaries(specs, per_rule):
