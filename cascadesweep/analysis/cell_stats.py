@@ -42,14 +42,9 @@ from cascadesweep.analysis.scaling import (
     duration_bin_edges,
     fit_binned_average_size,
 )
-from cascadesweep.analysis.selection import (
-    COVERAGE,
-    Selection,
-    SelectionError,
-    choose_window,
-    parse_selection,
-)
+from cascadesweep.analysis.selection import COVERAGE, SelectionError, choose_window, parse_selection
 from cascadesweep.errors import AnalysisError
+from cascadesweep.params import Selection
 
 __all__ = [
     "Answerer",

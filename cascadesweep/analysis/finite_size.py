@@ -47,7 +47,7 @@ from cascadesweep.analysis.scaling import (
     check_scaling_relations,
     fit_average_size,
 )
-from cascadesweep.analysis.selection import Selection, parse_selection, select, windows_from_attrs
+from cascadesweep.analysis.selection import parse_selection, select, windows_from_attrs
 from cascadesweep.analysis.verdicts import (
     COLUMNS,
     FITS,
@@ -56,6 +56,7 @@ from cascadesweep.analysis.verdicts import (
     fit_statuses,
 )
 from cascadesweep.errors import CascadesweepError, InputError
+from cascadesweep.params import Selection
 
 __all__ = [
     "STATUS_FITS",

@@ -37,8 +37,9 @@ import xarray as xr
 from cascadesweep.analysis.definitions import AvalancheDefinition, redefine_avalanches
 from cascadesweep.analysis.distributions import as_samples, run_sums
 from cascadesweep.analysis.moments import DEFAULT_Q
-from cascadesweep.analysis.selection import Selection, parse_selection, select
+from cascadesweep.analysis.selection import parse_selection, select
 from cascadesweep.errors import InputError
+from cascadesweep.params import Selection
 
 __all__ = [
     "HIST_POINTS",

@@ -54,7 +54,6 @@ from cascadesweep.params import Selection
 __all__ = [
     "CELL_COORDS",
     "COVERAGE",
-    "Selection",
     "SelectionError",
     "WindowChoice",
     "choose_window",

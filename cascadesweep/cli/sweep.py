@@ -315,8 +315,8 @@ def load_sweep_store(store: str) -> str:
     """``--store``: a local folder (absolute) or a URL; a clear error for what it cannot be."""
     from pathlib import Path
 
+    from cascadesweep.locations import is_url
     from cascadesweep.sweep.archive import ExportError
-    from cascadesweep.sweep.config import is_url
 
     if is_url(store):
         return store

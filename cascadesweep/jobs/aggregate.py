@@ -414,7 +414,7 @@ def run_aggregate(
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
         from cascadesweep.sweep.cluster import open_client
-        from cascadesweep.sweep.config import ClusterKind
+        from cascadesweep.sweep.settings import ClusterKind
 
         if cluster is None:
             cluster = cfg.cluster.kind is not ClusterKind.LOCAL

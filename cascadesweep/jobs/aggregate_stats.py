@@ -18,11 +18,11 @@ from typing import Any
 from cascadesweep.analysis.cell_stats import aggregate_stats, selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.finite_size import CellAnalysis
-from cascadesweep.analysis.selection import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
 from cascadesweep.messages import with_progress
+from cascadesweep.params import Selection
 
 __all__ = ["aggregate_store"]
 

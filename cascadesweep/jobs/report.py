@@ -569,8 +569,8 @@ def build_report(
     from cascadesweep.jobs.report_effective import effective_section
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.cluster import open_client
-    from cascadesweep.sweep.config import ClusterKind
     from cascadesweep.sweep.plan import plan_runs
+    from cascadesweep.sweep.settings import ClusterKind
 
     say = echo or (lambda _m: None)
     out = Path(out)

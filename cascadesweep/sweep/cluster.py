@@ -36,7 +36,8 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from cascadesweep.errors import InputError
-from cascadesweep.sweep.config import ClusterKind, ClusterSettings, SweepConfig
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.settings import ClusterKind, ClusterSettings
 
 #: Interface every locally started Dask process binds to.
 LOOPBACK = "127.0.0.1"

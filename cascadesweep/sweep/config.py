@@ -100,11 +100,11 @@ from pydantic import (
 )
 
 from cascadesweep.analysis.definitions import trace_problem
-from cascadesweep.analysis.selection import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, resolve_location
 from cascadesweep.params import (
     PositionUpdate,
+    Selection,
     SimulationParams,
     Variant,
     WarmupAuto,
@@ -125,32 +125,17 @@ from cascadesweep.sweep.overrides import apply_overrides, name_overrides, parse_
 from cascadesweep.sweep.settings import (
     ClusterKind,
     ClusterSettings,
-    JobqueueSettings,
-    SecuritySettings,
     StoreOptions,
     TrackingSettings,
-    check_scheduler_address,
-    check_tracking_uri,
     credential_warnings,
 )
 
 __all__ = [
     "MAX_RUNS",
-    "AnalysisSettings",
-    "ClusterKind",
-    "ClusterSettings",
     "Grid",
-    "JobqueueSettings",
     "ModelSettings",
-    "SecuritySettings",
     "SweepConfig",
-    "SweepConfigError",
     "ThresholdRule",
-    "TrackingSettings",
-    "apply_scale",
-    "check_scheduler_address",
-    "check_tracking_uri",
-    "is_url",
     "load_sweep",
     "parse_sweep",
 ]

@@ -29,15 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from cascadesweep.analysis.selection import (
-    Selection,
-    SelectionError,
-    choose_window,
-    selected_count,
-)
+from cascadesweep.analysis.selection import SelectionError, choose_window, selected_count
 from cascadesweep.analysis.stationarity import cell_drifts
 from cascadesweep.drift import Drift
-from cascadesweep.params import SimulationParams
+from cascadesweep.params import Selection, SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 
 KEY_LENGTH = 24

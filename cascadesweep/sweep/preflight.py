@@ -39,7 +39,8 @@ from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url
 from cascadesweep.preflight import check_output_file, check_output_location
 from cascadesweep.sweep.cluster import check_local_workers, check_scheduler, job_kwargs
-from cascadesweep.sweep.config import ClusterKind, ClusterSettings, SweepConfig
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.settings import ClusterKind, ClusterSettings
 
 __all__ = [
     "PreflightError",

@@ -10,7 +10,9 @@ import yaml
 from sweep_helpers import TINY_SWEEP, cli, free_port, write_sweep
 
 from cascadesweep.errors import InputError
-from cascadesweep.sweep.config import ClusterKind, SweepConfigError, load_sweep, parse_sweep
+from cascadesweep.sweep.config import load_sweep, parse_sweep
+from cascadesweep.sweep.document import SweepConfigError
+from cascadesweep.sweep.settings import ClusterKind
 
 ROOT = Path(__file__).resolve().parents[3]
 

@@ -149,7 +149,7 @@ def test_target_rule_counts_only_that_rule(tmp_path):
 
 
 def test_target_rule_must_name_a_rule(tmp_path):
-    from cascadesweep.sweep.config import SweepConfigError
+    from cascadesweep.sweep.document import SweepConfigError
 
     grid = {"L": [8], "eta": [0.1], "target_avalanches": 100, "target_rule": "c9"}
     with pytest.raises(SweepConfigError, match="target_rule 'c9' is not one of the rules"):

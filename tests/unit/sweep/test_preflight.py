@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from cascadesweep.credentials import redact
-from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
+from cascadesweep.sweep.config import load_sweep, parse_sweep
+from cascadesweep.sweep.document import SweepConfigError
 from cascadesweep.sweep.preflight import (
     PreflightError,
     check_cluster,

@@ -7,7 +7,8 @@ import yaml
 from sweep_helpers import TINY_SWEEP, cli, write_sweep
 
 from cascadesweep.storage.store import RunStore
-from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
+from cascadesweep.sweep.config import load_sweep, parse_sweep
+from cascadesweep.sweep.document import SweepConfigError
 from cascadesweep.sweep.plan import plan_runs, summarize_cells
 
 

@@ -19,8 +19,8 @@ from typing import Any
 import pytest
 from bad_input import Case, Invocation, run_case
 
-from cascadesweep.sweep.config import SweepConfigError, load_sweep, parse_sweep
-from cascadesweep.sweep.document import MAX_DEPTH, MAX_SWEEP_BYTES
+from cascadesweep.sweep.config import load_sweep, parse_sweep
+from cascadesweep.sweep.document import MAX_DEPTH, MAX_SWEEP_BYTES, SweepConfigError
 
 GRID = """\
 grid:
