@@ -23,13 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cascadesweep.analysis.tracks import (
-    TrackSettings,
-    analyse_tracks,
-    detect_track_avalanches,
-    fit_track_exponents,
-)
+from cascadesweep.analysis.tracks import TrackSettings, detect_track_avalanches, fit_track_exponents
 from cascadesweep.io import make_trajectories
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 from cascadesweep.jobs.tracks import run_tracks_analyse, write_track_analysis
 
 

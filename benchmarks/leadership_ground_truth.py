@@ -6,7 +6,7 @@ answer is known: model schools (N = 16, 100, 400 at density 1; eta = 0.1,
 0.2, 0.3) are recorded as trajectories (:func:`cascadesweep.recording.record_trajectories`,
 written as movement netCDF and read back with format detection, as
 ``cascadesweep tracks analyse`` reads them) and analysed by the tracked-data
-pipeline (:func:`cascadesweep.analysis.tracks.analyse_tracks`: Savitzky-Golay
+pipeline (:func:`cascadesweep.jobs.track_pipeline.analyse_tracks`: Savitzky-Golay
 smoothing 7/3, the velocity stencil of Eq. 1, the turning angles of Eq. 2, a
 threshold scan, avalanches, chi_i with its exact Poisson-binomial null; the
 paper's null form through :func:`cascadesweep.analysis.leadership.analyse_leadership`,
@@ -144,9 +144,10 @@ def _q_values(lead: xr.Dataset) -> np.ndarray:
 def run_task(task: Task) -> list[dict]:
     warnings.simplefilter("ignore")
     from cascadesweep.analysis.leadership import analyse_leadership
-    from cascadesweep.analysis.tracks import TrackSettings, analyse_tracks
+    from cascadesweep.analysis.tracks import TrackSettings
     from cascadesweep.io import load_trajectories
     from cascadesweep.io.export import write_netcdf
+    from cascadesweep.jobs.track_pipeline import analyse_tracks
     from cascadesweep.model import make_params
     from cascadesweep.recording import TrajectoryRecording, record_trajectories
 

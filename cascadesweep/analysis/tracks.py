@@ -1,14 +1,15 @@
-"""The tracked-trajectories analysis behind ``cascadesweep tracks analyse`` (computation).
+"""The tracked-trajectories analysis behind ``cascadesweep tracks analyse``: its steps.
 
 From a trajectories dataset (:mod:`cascadesweep.io`) to the paper's empirical
-results, all thresholds in one pass, in memory:
+results, all thresholds in one pass, in memory; the steps are here, the pipeline
+that runs them in turn and times them is
+:func:`cascadesweep.jobs.track_pipeline.analyse_tracks`:
 
 1. turning angles (:func:`cascadesweep.analysis.trajectories.turning_angles_from_trajectories`);
 2. active counts for every threshold at once and the model's avalanche
    detector (:mod:`cascadesweep.kernels.avalanches`, counting and detection
    both in Numba), with each avalanche's
-   initiators and participants, into a catalogue
-   (:func:`cascadesweep.catalogue.build_catalogue`);
+   initiators and participants, into a catalogue (:func:`tracks_catalogue`);
 3. the threshold scan of Fig. 1: P(phi), active counts over time, number of
    avalanches and relative fluctuations sigma/mu of s and t against the
    threshold, and the rule that picks the threshold interval
@@ -21,13 +22,13 @@ results, all thresholds in one pass, in memory:
    <s>(t) ~ t^m (:func:`fit_track_exponents`).
 
 Writing the results (catalogues, tables, figures) and the MLflow run are the
-job's: :mod:`cascadesweep.jobs.tracks`; the figures are :mod:`cascadesweep.plots.tracks`.
+job's: :mod:`cascadesweep.jobs.tracks`; the figures are :mod:`cascadesweep.plots.tracks`;
+the command line's parsing of thresholds is :func:`cascadesweep.cli.tracks.parse_thresholds`.
 """
 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -36,15 +37,11 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from cascadesweep import __version__
-from cascadesweep.analysis.leadership import analyse_leadership, avalanche_membership
-from cascadesweep.analysis.nullmodel import analytic_null_model, randomise_turning_angles
+from cascadesweep.analysis.leadership import avalanche_membership
 from cascadesweep.analysis.problems import ProblemCode, join_codes, join_messages
 from cascadesweep.analysis.trajectories import (
     PreprocessReport,
     TrajectoryWarning,
-    regularise_frames,
-    turning_angles_from_trajectories,
 )
 from cascadesweep.catalogue import N_TURNING_BINS, build_catalogue, turning_bin_edges
 from cascadesweep.errors import AnalysisError, InputError
@@ -60,32 +57,16 @@ __all__ = [
     "DEFAULT_THRESHOLDS",
     "TrackAnalysis",
     "TrackSettings",
-    "analyse_tracks",
     "check_tracks",
     "count_active_frames",
     "detect_track_avalanches",
     "fit_track_exponents",
-    "parse_thresholds",
     "select_threshold_interval",
     "threshold_scan",
+    "tracks_catalogue",
 ]
 
 DEFAULT_THRESHOLDS = tuple(float(v) for v in np.round(np.linspace(0.05, 1.5, 30), 6))
-
-
-def parse_thresholds(spec: str) -> tuple[float, ...]:
-    """Thresholds from ``"a:b:n"`` (n values from a to b) or ``"x,y,z"`` (radians)."""
-    try:
-        if ":" in spec:
-            a, b, n = spec.split(":")
-            values = np.linspace(float(a), float(b), int(n))
-        else:
-            values = np.array([float(v) for v in spec.split(",") if v.strip()])
-    except ValueError as exc:
-        raise InputError(
-            f"thresholds must be 'start:stop:count' or a comma-separated list, got {spec!r}"
-        ) from exc
-    return tuple(float(v) for v in np.round(values, 9))
 
 
 @dataclass(frozen=True)
@@ -349,7 +330,7 @@ def select_threshold_interval(
 
 @dataclass
 class TrackAnalysis:
-    """Everything :func:`analyse_tracks` computes (in memory)."""
+    """Everything :func:`cascadesweep.jobs.track_pipeline.analyse_tracks` computes (in memory)."""
 
     settings: TrackSettings
     source: dict[str, Any]
@@ -415,7 +396,7 @@ def _split_members(
     return out
 
 
-def _catalogue(
+def tracks_catalogue(
     thr: np.ndarray,
     records: list[np.ndarray],
     dropped: np.ndarray,
@@ -426,6 +407,13 @@ def _catalogue(
     attrs: dict[str, Any],
     trace_frames: int,
 ) -> xr.Dataset:
+    """The catalogue of avalanches detected in tracked turning angles, at every threshold.
+
+    ``records``, ``dropped``, ``counts`` and ``members`` are what
+    :func:`detect_track_avalanches` returns for ``phi`` and the thresholds ``thr``;
+    ``velocity`` gives the group's polarization, ``trace_frames`` how many frames
+    of active counts the catalogue keeps (:func:`cascadesweep.catalogue.build_catalogue`).
+    """
     pol = _polarization(velocity)
     return build_catalogue(
         thresholds=thr,
@@ -439,136 +427,6 @@ def _catalogue(
         attrs=attrs,
         initiators=_split_members(members, 0) if members else None,
         participants=_split_members(members, 1) if members else None,
-    )
-
-
-def analyse_tracks(ds: xr.Dataset, settings: TrackSettings | None = None) -> TrackAnalysis:
-    """Run the whole tracked-data analysis in memory (no files).
-
-    Parameters
-    ----------
-    ds
-        A trajectories dataset (:func:`cascadesweep.io.load_trajectories`).
-    settings
-        Analysis settings (validated first).
-
-    Raises
-    ------
-    InputError
-        Bad settings, fewer than two individuals with data, too few frames.
-    """
-    settings = settings or TrackSettings()
-    settings.validate()
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    ds = check_tracks(regularise_frames(ds), settings)
-    phi_da, vel_da, report = turning_angles_from_trajectories(
-        ds,
-        max_gap=settings.max_gap,
-        window=settings.smooth_window,
-        order=settings.smooth_order,
-        min_speed=settings.min_speed,
-    )
-    phi = np.ascontiguousarray(phi_da.to_numpy())
-    if not np.isfinite(phi).any():
-        raise InputError("no valid turning angle in the whole recording (see warnings)")
-    timings["preprocess_s"] = time.perf_counter() - t0
-    thr = np.asarray(settings.thresholds, dtype=np.float64)
-    names = [str(n) for n in ds["individual"].values]
-    t1 = time.perf_counter()
-    records, dropped, counts, members = detect_track_avalanches(phi, thr)
-    timings["detect_s"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    rng = np.random.default_rng(settings.seed)
-    phi_null = randomise_turning_angles(phi, rng)
-    null_records, null_dropped, null_counts, _ = detect_track_avalanches(
-        phi_null, thr, membership=False
-    )
-    null_model = analytic_null_model(phi, thr)
-    timings["null_s"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    leadership = analyse_leadership(
-        phi,
-        thr,
-        [r[:, REC_START] for r in records],
-        [r[:, REC_DURATION] for r in records],
-        min_duration=settings.min_duration,
-        level=settings.level,
-        form=settings.null_form,
-        membership=members,
-        fdr=settings.fdr,
-    )
-    timings["leadership_s"] = time.perf_counter() - t1
-    scan = threshold_scan(thr, records, dropped, null_records)
-    scan = xr.merge(
-        [
-            scan,
-            null_model[["Q", "q_mean", "mean_duration", "mean_active", "size_cutoff"]].rename(
-                {
-                    v: f"analytic_{v}"
-                    for v in ("Q", "q_mean", "mean_duration", "mean_active", "size_cutoff")
-                }
-            ),
-        ]
-    )
-    interval = settings.interval or select_threshold_interval(
-        scan, settings.min_avalanches, settings.min_fluctuation
-    )
-    source = {
-        "source_software": ds.attrs.get("source_software", ""),
-        "source_file": ds.attrs.get("source_file", ""),
-        "fps": float(ds.attrs.get("fps", float("nan"))),
-        "fps_source": ds.attrs.get("fps_source", ""),
-        "space_unit": ds.attrs.get("space_unit", ""),
-        "n_frames": int(phi.shape[0]),
-        "n_individuals": int(phi.shape[1]),
-        "first_frame": int(ds["frame"].values[0]),
-    }
-    attrs = {
-        **source,
-        "data": "tracked",
-        "individuals": names,
-        "settings": settings.as_dict(),
-        "package_version": __version__,
-    }
-    t1 = time.perf_counter()
-    catalogue = _catalogue(
-        thr,
-        records,
-        dropped,
-        counts,
-        phi,
-        vel_da.to_numpy(),
-        members,
-        attrs,
-        settings.trace_frames,
-    )
-    null_catalogue = _catalogue(
-        thr,
-        null_records,
-        null_dropped,
-        null_counts,
-        phi_null,
-        vel_da.to_numpy(),
-        None,
-        {**attrs, "data": "tracked, randomised null (turning angles shuffled per individual)"},
-        settings.trace_frames,
-    )
-    timings["catalogue_s"] = time.perf_counter() - t1
-    timings["total_s"] = time.perf_counter() - t0
-    return TrackAnalysis(
-        settings=settings,
-        source=source,
-        individuals=names,
-        phi=phi_da,
-        report=report,
-        catalogue=catalogue,
-        null_catalogue=null_catalogue,
-        scan=scan,
-        null_model=null_model,
-        leadership=leadership,
-        interval=interval,
-        timings=timings,
     )
 
 

@@ -10,7 +10,46 @@ from cascadesweep.cli._base import Command
 from cascadesweep.cli._options import (
     OVERWRITE,
 )
+from cascadesweep.errors import InputError
 from cascadesweep.messages import name_some
+
+
+def parse_thresholds(spec: str) -> tuple[float, ...]:
+    """Thresholds from ``"a:b:n"`` (n values from a to b) or ``"x,y,z"`` (radians).
+
+    Raises
+    ------
+    InputError
+        When ``spec`` is neither form (the message quotes it).
+    """
+    import numpy as np
+
+    try:
+        if ":" in spec:
+            a, b, n = spec.split(":")
+            values = np.linspace(float(a), float(b), int(n))
+        else:
+            values = np.array([float(v) for v in spec.split(",") if v.strip()])
+    except ValueError as exc:
+        raise InputError(
+            f"thresholds must be 'start:stop:count' or a comma-separated list, got {spec!r}"
+        ) from exc
+    return tuple(float(v) for v in np.round(values, 9))
+
+
+def parse_interval(spec: str) -> tuple[float, float]:
+    """A fixed threshold interval from ``"low,high"`` (radians).
+
+    Raises
+    ------
+    InputError
+        When ``spec`` is not two numbers separated by a comma.
+    """
+    try:
+        low, high = (float(v) for v in spec.split(","))
+    except ValueError:
+        raise InputError(f"--interval must be 'low,high', got {spec!r}") from None
+    return low, high
 
 
 @tracks_app.command("analyse", cls=Command)
@@ -70,8 +109,7 @@ def tracks_analyse(
     ),
 ) -> None:
     """Avalanches, threshold scan, exponents, null models and leadership of a tracked group."""
-    from cascadesweep.analysis.tracks import TrackSettings, parse_thresholds
-    from cascadesweep.errors import InputError
+    from cascadesweep.analysis.tracks import TrackSettings
     from cascadesweep.jobs.tracks import run_tracks_analyse
     from cascadesweep.preflight import check_output_location
 
@@ -85,13 +123,7 @@ def tracks_analyse(
         )
         window = old_window
 
-    fixed = None
-    if interval is not None:
-        try:
-            low, high = (float(v) for v in interval.split(","))
-        except ValueError:
-            raise InputError(f"--interval must be 'low,high', got {interval!r}") from None
-        fixed = (low, high)
+    fixed = None if interval is None else parse_interval(interval)
     settings = TrackSettings(
         thresholds=parse_thresholds(thresholds),
         max_gap=max_gap,

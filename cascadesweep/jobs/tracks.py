@@ -2,7 +2,7 @@
 
 :func:`run_tracks_analyse` checks the settings, the output folder and the
 input before any compute, loads the trajectories (:mod:`cascadesweep.io`),
-runs the analysis (:func:`cascadesweep.analysis.tracks.analyse_tracks` and
+runs the analysis (:func:`cascadesweep.jobs.track_pipeline.analyse_tracks` and
 :func:`~cascadesweep.analysis.tracks.fit_track_exponents`), writes the output
 folder all or nothing (:func:`write_track_analysis`) and logs one MLflow run
 (:func:`log_track_analysis`, through :mod:`cascadesweep.tracking.client`); a
@@ -22,14 +22,10 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep import __version__
-from cascadesweep.analysis.tracks import (
-    TrackAnalysis,
-    TrackSettings,
-    analyse_tracks,
-    fit_track_exponents,
-)
+from cascadesweep.analysis.tracks import TrackAnalysis, TrackSettings, fit_track_exponents
 from cascadesweep.errors import InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 from cascadesweep.messages import progress_bar
 
 __all__ = [

@@ -15,9 +15,10 @@ import pytest
 from scipy.stats import binom
 
 from cascadesweep.analysis.leadership import analyse_leadership, fdr_flags
-from cascadesweep.analysis.tracks import TrackSettings, analyse_tracks
+from cascadesweep.analysis.tracks import TrackSettings
 from cascadesweep.io import load_trajectories
 from cascadesweep.io.export import write_netcdf
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 from cascadesweep.jobs.tracks import run_tracks_analyse
 from cascadesweep.model import NoiseFloorWarning, make_params
 from cascadesweep.recording import TrajectoryRecording, record_trajectories

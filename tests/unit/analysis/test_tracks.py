@@ -9,7 +9,6 @@ from tracks_helpers import planted_leader_group, walk_from_turns
 
 from cascadesweep.analysis.tracks import (
     TrackSettings,
-    analyse_tracks,
     count_active_frames,
     select_threshold_interval,
     threshold_scan,
@@ -18,6 +17,7 @@ from cascadesweep.analysis.trajectories import TrajectoryWarning
 from cascadesweep.catalogue import validate_catalogue
 from cascadesweep.errors import InputError
 from cascadesweep.io import make_trajectories
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 
 
 @pytest.fixture

@@ -110,3 +110,18 @@ def test_bad_input_exit_code_and_nothing_written(tmp_path: Path):
     exc = invoke(str(tmp_path / "one.npy"), "--out", str(tmp_path / "o4"), "--interval", "0.3")
     assert isinstance(exc, InputError) and "--interval" in str(exc)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exists", "one.npy"]
+
+
+def test_thresholds_and_interval_are_parsed_at_the_command_line():
+    """The two spellings give the grid the analysis gets; a bad spelling names itself."""
+    from cascadesweep.cli.tracks import parse_interval, parse_thresholds
+
+    assert parse_thresholds("0.1:0.3:5") == (0.1, 0.15, 0.2, 0.25, 0.3)
+    assert parse_thresholds("0.3, 0.1,") == (0.3, 0.1)
+    assert parse_thresholds("0:1:3") == tuple(float(v) for v in np.linspace(0, 1, 3))
+    assert parse_interval("0.2,0.9") == (0.2, 0.9)
+    for bad in ("0.1:0.3", "a,b", "0.1:0.3:x"):
+        with pytest.raises(InputError, match=re.escape(repr(bad))):
+            parse_thresholds(bad)
+    with pytest.raises(InputError, match="--interval must be 'low,high'"):
+        parse_interval("0.2")

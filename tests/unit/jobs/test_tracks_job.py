@@ -12,9 +12,10 @@ import pytest
 import xarray as xr
 from tracks_helpers import planted_leader_group
 
-from cascadesweep.analysis.tracks import TrackSettings, analyse_tracks
+from cascadesweep.analysis.tracks import TrackSettings
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs import tracks as tracks_job
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 from cascadesweep.jobs.tracks import write_track_analysis
 
 SMALL = TrackSettings(thresholds=(0.2, 0.3, 0.4), min_avalanches=20, trace_frames=50)

@@ -22,7 +22,8 @@ from cascadesweep.analysis.finite_size import analyse_cell
 from cascadesweep.analysis.moments import fit_moment_scaling
 from cascadesweep.analysis.scaling import fit_average_size
 from cascadesweep.analysis.synthetic import truncated_power_law
-from cascadesweep.analysis.tracks import TrackSettings, analyse_tracks, fit_track_exponents
+from cascadesweep.analysis.tracks import TrackSettings, fit_track_exponents
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 from cascadesweep.plots.distributions import plot_ccdf_groups, plot_ccdfs
 from cascadesweep.plots.model import ActivityTrace, plot_activity_traces, plot_order_parameter
 from cascadesweep.plots.scaling import (
