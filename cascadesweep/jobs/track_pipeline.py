@@ -24,7 +24,11 @@ from cascadesweep.analysis.tracks import (
     threshold_scan,
     tracks_catalogue,
 )
-from cascadesweep.analysis.trajectories import regularise_frames, turning_angles_from_trajectories
+from cascadesweep.analysis.trajectories import (
+    PreprocessReport,
+    regularise_frames,
+    turning_angles_from_trajectories,
+)
 from cascadesweep.errors import InputError
 from cascadesweep.kernels.avalanches import REC_DURATION, REC_START
 
@@ -55,14 +59,7 @@ def analyse_tracks(ds: xr.Dataset, settings: TrackSettings | None = None) -> Tra
     settings.validate()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    ds = check_tracks(regularise_frames(ds), settings)
-    phi_da, vel_da, report = turning_angles_from_trajectories(
-        ds,
-        max_gap=settings.max_gap,
-        window=settings.smooth_window,
-        order=settings.smooth_order,
-        min_speed=settings.min_speed,
-    )
+    ds, phi_da, vel_da, report = _preprocess(ds, settings)
     phi = np.ascontiguousarray(phi_da.to_numpy())
     if not np.isfinite(phi).any():
         raise InputError("no valid turning angle in the whole recording (see warnings)")
@@ -93,31 +90,11 @@ def analyse_tracks(ds: xr.Dataset, settings: TrackSettings | None = None) -> Tra
         fdr=settings.fdr,
     )
     timings["leadership_s"] = time.perf_counter() - t1
-    scan = threshold_scan(thr, records, dropped, null_records)
-    scan = xr.merge(
-        [
-            scan,
-            null_model[["Q", "q_mean", "mean_duration", "mean_active", "size_cutoff"]].rename(
-                {
-                    v: f"analytic_{v}"
-                    for v in ("Q", "q_mean", "mean_duration", "mean_active", "size_cutoff")
-                }
-            ),
-        ]
-    )
+    scan = _scan(thr, records, dropped, null_records, null_model)
     interval = settings.interval or select_threshold_interval(
         scan, settings.min_avalanches, settings.min_fluctuation
     )
-    source = {
-        "source_software": ds.attrs.get("source_software", ""),
-        "source_file": ds.attrs.get("source_file", ""),
-        "fps": float(ds.attrs.get("fps", float("nan"))),
-        "fps_source": ds.attrs.get("fps_source", ""),
-        "space_unit": ds.attrs.get("space_unit", ""),
-        "n_frames": int(phi.shape[0]),
-        "n_individuals": int(phi.shape[1]),
-        "first_frame": int(ds["frame"].values[0]),
-    }
+    source = _source(ds, phi)
     attrs = {
         **source,
         "data": "tracked",
@@ -126,27 +103,16 @@ def analyse_tracks(ds: xr.Dataset, settings: TrackSettings | None = None) -> Tra
         "package_version": __version__,
     }
     t1 = time.perf_counter()
+    velocity, frames = vel_da.to_numpy(), settings.trace_frames
     catalogue = tracks_catalogue(
-        thr,
-        records,
-        dropped,
-        counts,
-        phi,
-        vel_da.to_numpy(),
-        members,
-        attrs,
-        settings.trace_frames,
+        thr, records, dropped, counts, phi, velocity, members, attrs, frames
     )
+    null_attrs = {
+        **attrs,
+        "data": "tracked, randomised null (turning angles shuffled per individual)",
+    }
     null_catalogue = tracks_catalogue(
-        thr,
-        null_records,
-        null_dropped,
-        null_counts,
-        phi_null,
-        vel_da.to_numpy(),
-        None,
-        {**attrs, "data": "tracked, randomised null (turning angles shuffled per individual)"},
-        settings.trace_frames,
+        thr, null_records, null_dropped, null_counts, phi_null, velocity, None, null_attrs, frames
     )
     timings["catalogue_s"] = time.perf_counter() - t1
     timings["total_s"] = time.perf_counter() - t0
@@ -164,3 +130,47 @@ def analyse_tracks(ds: xr.Dataset, settings: TrackSettings | None = None) -> Tra
         interval=interval,
         timings=timings,
     )
+
+
+def _preprocess(
+    ds: xr.Dataset, settings: TrackSettings
+) -> tuple[xr.Dataset, xr.DataArray, xr.DataArray, PreprocessReport]:
+    """The checked dataset on regular frames, its turning angles, velocities and report."""
+    ds = check_tracks(regularise_frames(ds), settings)
+    phi_da, vel_da, report = turning_angles_from_trajectories(
+        ds,
+        max_gap=settings.max_gap,
+        window=settings.smooth_window,
+        order=settings.smooth_order,
+        min_speed=settings.min_speed,
+    )
+    return ds, phi_da, vel_da, report
+
+
+def _scan(
+    thr: np.ndarray,
+    records: list[np.ndarray],
+    dropped: np.ndarray,
+    null_records: list[np.ndarray],
+    null_model: xr.Dataset,
+) -> xr.Dataset:
+    """The threshold scan with the analytic null's curves beside it (``analytic_*``)."""
+    analytic = ("Q", "q_mean", "mean_duration", "mean_active", "size_cutoff")
+    scan = threshold_scan(thr, records, dropped, null_records)
+    return xr.merge(
+        [scan, null_model[list(analytic)].rename({v: f"analytic_{v}" for v in analytic})]
+    )
+
+
+def _source(ds: xr.Dataset, phi: np.ndarray) -> dict[str, object]:
+    """Where the recording comes from and its size (kept in the results and the catalogue)."""
+    return {
+        "source_software": ds.attrs.get("source_software", ""),
+        "source_file": ds.attrs.get("source_file", ""),
+        "fps": float(ds.attrs.get("fps", float("nan"))),
+        "fps_source": ds.attrs.get("fps_source", ""),
+        "space_unit": ds.attrs.get("space_unit", ""),
+        "n_frames": int(phi.shape[0]),
+        "n_individuals": int(phi.shape[1]),
+        "first_frame": int(ds["frame"].values[0]),
+    }

@@ -253,35 +253,97 @@ def run_sweep(
 
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
+    store = _open_store(cfg, say)
+    tracking = BackgroundTracker(tracker if tracker is not None else SweepTracker(cfg, echo=say))
+    summaries = _checked_summaries(store, verify, say)
+    specs = plan_runs(cfg, summaries)
+    report = SweepReport(name=cfg.name)
+    report.already_done = sum(1 for s in specs if s.key in summaries)
+    tracking.begin(specs, summaries)
+    missing = [s for s in specs if s.key not in summaries]
+    say(
+        f"sweep {cfg.name}: {len(specs)} runs planned, {report.already_done} already in "
+        f"{redact(cfg.store)}, submitting {len(missing)}"
+    )
+    bar = _progress(len(specs), report.already_done, cfg.name, progress)
+    report.avalanches = sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries)
+    bar.set_postfix(avalanches=report.avalanches)
+    run = _Submission(cfg, client, store, summaries, report, tracking, bar, say)
+    run.by_key.update({s.key: s for s in specs})
+    ac = as_completed(run.submit(missing))
+    try:
+        for fut in ac:
+            spec = run.collect(fut)
+            if run.group_pending[spec.group] == 0:
+                for f in run.top_up(spec):
+                    ac.add(f)
+    except KeyboardInterrupt:
+        raise run.interrupted(t0) from None
+    bar.close()
+    _finish(run, t0)
+    if not report.failed:
+        remove_empty_work_dirs(store)
+    if report.failed:
+        lines = "\n  ".join(f"{k}: {v}" for k, v in sorted(report.failed.items()))
+        raise SweepFailed(
+            f"{len(report.failed)} runs failed after {cfg.retries} retries (the other "
+            f"{report.done} are stored; re-submit to retry):\n  {lines}",
+            report,
+        )
+    return report
+
+
+def _open_store(cfg: SweepConfig, say: Callable[[str], None]) -> RunStore:
+    """The sweep's store, created, with what killed writers left removed."""
     store = RunStore(cfg.store, cfg.store_options)
     store.ensure(sweep=cfg.name)
     cleaned = store.clean_temporaries(older_than_s=STALE_TEMPORARY_S)
     if cleaned:
         say(f"removed {cleaned} temporaries and stale leases left by killed writers")
-    tracking = BackgroundTracker(tracker if tracker is not None else SweepTracker(cfg, echo=say))
+    return store
+
+
+def _checked_summaries(
+    store: RunStore, verify: bool, say: Callable[[str], None]
+) -> dict[str, dict[str, Any]]:
+    """The summaries of the stored runs, after dropping those that fail their checks.
+
+    Local stores are always checked (it costs a read of the store); a run whose
+    files do not match its marker is repaired by recomputing it. With ``verify``
+    the summaries are recomputed from the data too.
+    """
     summaries = store.summaries()
     if verify or store.local:
-        # Local stores are always checked (it costs a read of the store); a run whose
-        # files do not match its marker is repaired by recomputing it.
         bad = sorted(k for k in summaries if not _verified(store, k, summary=verify))
         for key in bad:
             store.invalidate(key)
             del summaries[key]
         if bad:
             say(f"{len(bad)} stored runs failed their checksums and will be recomputed")
-    specs = plan_runs(cfg, summaries)
-    report = SweepReport(name=cfg.name)
-    report.already_done = sum(1 for s in specs if s.key in summaries)
-    tracking.begin(specs, summaries)
+    return summaries
 
-    by_key: dict[str, RunSpec] = {s.key: s for s in specs}
-    group_pending: dict[str, int] = {}
-    futures: dict[Any, RunSpec] = {}
 
-    def submit(new: list[RunSpec]) -> list[Any]:
-        out = []
+@dataclass
+class _Submission:
+    """The state of one submission while its tasks complete: futures, summaries, the report."""
+
+    cfg: SweepConfig
+    client: Any
+    store: RunStore
+    summaries: dict[str, dict[str, Any]]
+    report: SweepReport
+    tracking: BackgroundTracker
+    bar: Any
+    say: Callable[[str], None]
+    by_key: dict[str, RunSpec] = field(default_factory=dict)
+    group_pending: dict[str, int] = field(default_factory=dict)
+    futures: dict[Any, RunSpec] = field(default_factory=dict)
+
+    def submit(self, new: list[RunSpec]) -> list[Any]:
+        """Submit the runs ``new`` to the cluster; their futures."""
+        cfg, out = self.cfg, []
         for spec in new:
-            fut = client.submit(
+            fut = self.client.submit(
                 execute_run,
                 spec.params,
                 spec.key,
@@ -292,79 +354,82 @@ def run_sweep(
                 retries=cfg.retries,
                 pure=False,
             )
-            futures[fut] = spec
-            by_key[spec.key] = spec
-            group_pending[spec.group] = group_pending.get(spec.group, 0) + 1
+            self.futures[fut] = spec
+            self.by_key[spec.key] = spec
+            self.group_pending[spec.group] = self.group_pending.get(spec.group, 0) + 1
             out.append(fut)
         return out
 
-    missing = [s for s in specs if s.key not in summaries]
-    say(
-        f"sweep {cfg.name}: {len(specs)} runs planned, {report.already_done} already in "
-        f"{redact(cfg.store)}, submitting {len(missing)}"
-    )
-    bar = _progress(len(specs), report.already_done, cfg.name, progress)
-    report.avalanches = sum(_avalanches(summaries[s.key]) for s in specs if s.key in summaries)
-    bar.set_postfix(avalanches=report.avalanches)
-    ac = as_completed(submit(missing))
-    try:
-        for fut in ac:
-            spec = futures.pop(fut)
-            group_pending[spec.group] -= 1
-            try:
-                result = fut.result()
-            except Exception as exc:  # retries exhausted (or the worker kept dying)
-                report.failed[spec.key] = f"{type(exc).__name__}: {exc}"
-                say(f"run {spec.key} ({spec.group}, seed {spec.seed}) failed: {exc}")
-            else:
-                computed = result.pop("computed", True)
-                worker = str(result.pop("worker", ""))
-                result.pop("rewritten", None)
-                if "write_error" in result:  # simulated, not stored: one line, no traceback
-                    report.failed[spec.key] = str(result["write_error"])
-                    say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not stored: "
-                        f"{result['write_error']}")  # fmt: skip
-                elif store.read_marker(spec.key) is None:
-                    # The worker says stored, the client's store does not have it: they do
-                    # not share the store (e.g. memory://, or a path only a worker sees).
-                    report.failed[spec.key] = (
-                        f"the worker {worker or '?'} stored run {spec.key} but this client "
-                        f"cannot see it in {redact(cfg.store)}: the workers do not share the store"
-                    )
-                    say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not in the store")
-                else:
-                    (report.computed if computed else report.reused).append(spec.key)
-                    if computed:
-                        report.tasks[spec.key] = (worker, float(result.get("kernel_seconds", 0.0)))
-                    summaries[spec.key] = result
-                    report.avalanches += _avalanches(result)
-                    report.kernel_seconds += float(result.get("kernel_seconds", 0.0))
-                    bar.update(1)
-                bar.set_postfix(avalanches=report.avalanches)
-            if group_pending[spec.group] == 0:
-                L, eta = spec.cell["L"], spec.cell["eta"]
-                group = plan_group(cfg, L, eta, summaries, spec.cell["variant"])
-                inflight = {f_spec.key for f_spec in futures.values()}
-                extra = [
-                    s
-                    for s in group
-                    if s.key not in summaries
-                    and s.key not in report.failed
-                    and s.key not in inflight
-                ]
-                if extra:
-                    bar.total += len(extra)
-                    bar.refresh()
-                    for f in submit(extra):
-                        ac.add(f)
-                else:
-                    tracking.log_cells(summarize_cells(cfg, group, summaries))
-    except KeyboardInterrupt:
+    def collect(self, fut: Any) -> RunSpec:
+        """Record the outcome of a completed task in the report; its run's spec."""
+        spec = self.futures.pop(fut)
+        self.group_pending[spec.group] -= 1
+        report = self.report
+        try:
+            result = fut.result()
+        except Exception as exc:  # retries exhausted (or the worker kept dying)
+            report.failed[spec.key] = f"{type(exc).__name__}: {exc}"
+            self.say(f"run {spec.key} ({spec.group}, seed {spec.seed}) failed: {exc}")
+        else:
+            self._record(spec, result)
+            self.bar.set_postfix(avalanches=report.avalanches)
+        return spec
+
+    def _record(self, spec: RunSpec, result: dict[str, Any]) -> None:
+        """A task that returned: a stored run, or one its worker could not store or share."""
+        report, cfg = self.report, self.cfg
+        computed = result.pop("computed", True)
+        worker = str(result.pop("worker", ""))
+        result.pop("rewritten", None)
+        if "write_error" in result:  # simulated, not stored: one line, no traceback
+            report.failed[spec.key] = str(result["write_error"])
+            self.say(
+                f"run {spec.key} ({spec.group}, seed {spec.seed}) is not stored: "
+                f"{result['write_error']}"
+            )
+        elif self.store.read_marker(spec.key) is None:
+            # The worker says stored, the client's store does not have it: they do
+            # not share the store (e.g. memory://, or a path only a worker sees).
+            report.failed[spec.key] = (
+                f"the worker {worker or '?'} stored run {spec.key} but this client "
+                f"cannot see it in {redact(cfg.store)}: the workers do not share the store"
+            )
+            self.say(f"run {spec.key} ({spec.group}, seed {spec.seed}) is not in the store")
+        else:
+            (report.computed if computed else report.reused).append(spec.key)
+            if computed:
+                report.tasks[spec.key] = (worker, float(result.get("kernel_seconds", 0.0)))
+            self.summaries[spec.key] = result
+            report.avalanches += _avalanches(result)
+            report.kernel_seconds += float(result.get("kernel_seconds", 0.0))
+            self.bar.update(1)
+
+    def top_up(self, spec: RunSpec) -> list[Any]:
+        """Once a group's tasks are all done: submit the runs it still needs, or log its cells."""
+        cfg, summaries = self.cfg, self.summaries
+        L, eta = spec.cell["L"], spec.cell["eta"]
+        group = plan_group(cfg, L, eta, summaries, spec.cell["variant"])
+        inflight = {f_spec.key for f_spec in self.futures.values()}
+        extra = [
+            s
+            for s in group
+            if s.key not in summaries and s.key not in self.report.failed and s.key not in inflight
+        ]
+        if not extra:
+            self.tracking.log_cells(summarize_cells(cfg, group, summaries))
+            return []
+        self.bar.total += len(extra)
+        self.bar.refresh()
+        return self.submit(extra)
+
+    def interrupted(self, t0: float) -> SweepInterrupted:
+        """Cancel what is pending, close the records; the error to raise (report attached)."""
+        report, tracking, cfg = self.report, self.tracking, self.cfg
         report.interrupted = True
-        report.planned_keys = set(by_key)
-        client.cancel(list(futures), force=True)
-        bar.close()
-        stored, planned = count_stored(cfg, report.planned_keys), len(by_key)
+        report.planned_keys = set(self.by_key)
+        self.client.cancel(list(self.futures), force=True)
+        self.bar.close()
+        stored, planned = count_stored(cfg, report.planned_keys), len(self.by_key)
         tracking.log_sweep_metrics(
             {"runs_done": stored, "runs_planned": planned, "runs_computed": len(report.computed)},
             step=stored,
@@ -373,12 +438,16 @@ def run_sweep(
         tracking.close(timeout=15)
         report.tracking_error = tracking.error
         report.wall_seconds = time.perf_counter() - t0
-        raise SweepInterrupted(
+        return SweepInterrupted(
             f"interrupted: {stored} of {planned} runs are stored in {redact(cfg.store)}; "
             "submit the same file again to resume",
             report,
-        ) from None
-    bar.close()
+        )
+
+
+def _finish(run: _Submission, t0: float) -> None:
+    """Plan again with every result in, sync MLflow and close the sweep's records."""
+    cfg, summaries, report, tracking = run.cfg, run.summaries, run.report, run.tracking
     final = plan_runs(cfg, summaries)
     report.planned = len(final)
     tracking.sync(final, summaries)
@@ -399,16 +468,6 @@ def run_sweep(
     report.tracking_error = tracking.error
     report.planned_keys = {s.key for s in final}
     report.wall_seconds = time.perf_counter() - t0
-    if not report.failed:
-        remove_empty_work_dirs(store)
-    if report.failed:
-        lines = "\n  ".join(f"{k}: {v}" for k, v in sorted(report.failed.items()))
-        raise SweepFailed(
-            f"{len(report.failed)} runs failed after {cfg.retries} retries (the other "
-            f"{report.done} are stored; re-submit to retry):\n  {lines}",
-            report,
-        )
-    return report
 
 
 def remove_empty_work_dirs(store: RunStore) -> None:
