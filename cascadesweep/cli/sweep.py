@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import typer
 
 from cascadesweep.cli._app import app
@@ -23,6 +25,11 @@ from cascadesweep.cli._options import (
 from cascadesweep.credentials import redact
 from cascadesweep.messages import name_some
 from cascadesweep.params import Selection
+
+if TYPE_CHECKING:
+    from cascadesweep.storage.store import RunStore
+    from cascadesweep.sweep.config import SweepConfig
+    from cascadesweep.sweep.plan import CellStatus, RunSpec
 
 
 @app.command("validate", cls=Command)
@@ -130,13 +137,9 @@ def sweep_status(
     force: bool = FORCE,
 ) -> None:
     """Per cell (L, eta, threshold rule such as c2.5 = 2.5 pi eta): runs and avalanches so far."""
-    from cascadesweep.analysis.problems import ProblemCode
-    from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, drift_label, drifting
-    from cascadesweep.drift import REL_DRIFT, Z_DRIFT
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.plan import foreign_runs_report, plan_runs, summarize_cells
-    from cascadesweep.sweep.stored import verify_run_summary
+    from cascadesweep.sweep.plan import plan_runs, summarize_cells
 
     cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(
         selection=selection, window=window_value(window), min_active=min_active,
@@ -146,6 +149,18 @@ def sweep_status(
     summaries = store.summaries() if store.exists() else {}
     specs = plan_runs(cfg, summaries)
     cells = summarize_cells(cfg, specs, summaries)
+    _echo_status_table(cfg, cells)
+    done = sum(1 for s in specs if s.key in summaries)
+    typer.echo(f"runs: {done}/{len(specs)} complete")
+    _echo_status_notes(file, store, cells, specs, summaries)
+    if verify and _echo_verification(store, specs, summaries):
+        raise typer.Exit(1)
+
+
+def _echo_status_table(cfg: SweepConfig, cells: list[CellStatus]) -> None:
+    """The status table: one line per cell, with the selection, drift and targets."""
+    from cascadesweep.analysis.stationarity import drift_label
+
     targets = cfg.grid.targets()
     sel = cfg.analysis.selection.value
     typer.echo(f"sweep {cfg.name}  store {redact(cfg.store)}  selection {sel}")
@@ -177,8 +192,21 @@ def sweep_status(
             target = targets[c.rule]
             line += f"  {min(c.selected, target) * 100 // target:>3}% of {target}"
         typer.echo(line)
-    done = sum(1 for s in specs if s.key in summaries)
-    typer.echo(f"runs: {done}/{len(specs)} complete")
+
+
+def _echo_status_notes(
+    file: str,
+    store: RunStore,
+    cells: list[CellStatus],
+    specs: list[RunSpec],
+    summaries: dict[str, dict[str, Any]],
+) -> None:
+    """What the table does not say: drifting cells, an empty store, foreign and torn runs."""
+    from cascadesweep.analysis.problems import ProblemCode
+    from cascadesweep.analysis.stationarity import DEFAULT_BLOCKS, drifting
+    from cascadesweep.drift import REL_DRIFT, Z_DRIFT
+    from cascadesweep.sweep.plan import foreign_runs_report
+
     drifted = [c for c in cells if drifting(c.drifts)]
     if drifted:
         typer.echo(
@@ -198,27 +226,30 @@ def sweep_status(
     torn = store.torn_keys() if store.exists() else set()
     if torn:
         typer.echo(f"torn groups (ignored, recomputed on submit): {len(torn)}")
-    if verify:
-        bad = sorted(
-            k
-            for k in (s.key for s in specs if s.key in summaries)
-            if not verify_run_summary(store, k)
-        )
-        typer.echo(f"checksums: {len(bad)} corrupted" + (": " + name_some(bad) if bad else ""))
-        from cascadesweep.sweep.stats_cache import StatsCache
 
-        stale = StatsCache(store).check() if store.exists() else []
-        typer.echo(
-            f"statistics cache: {len(stale)} entries do not match their digests"
-            + (
-                f" (runs {name_some(sorted({k for k, _ in stale}))}; the next aggregate "
-                "recomputes them)"
-                if stale
-                else ""
-            )
+
+def _echo_verification(
+    store: RunStore, specs: list[RunSpec], summaries: dict[str, dict[str, Any]]
+) -> bool:
+    """Check the planned stored runs and the statistics cache (``--verify``); True if bad."""
+    from cascadesweep.sweep.stats_cache import StatsCache
+    from cascadesweep.sweep.stored import verify_run_summary
+
+    bad = sorted(
+        k for k in (s.key for s in specs if s.key in summaries) if not verify_run_summary(store, k)
+    )
+    typer.echo(f"checksums: {len(bad)} corrupted" + (": " + name_some(bad) if bad else ""))
+    stale = StatsCache(store).check() if store.exists() else []
+    typer.echo(
+        f"statistics cache: {len(stale)} entries do not match their digests"
+        + (
+            f" (runs {name_some(sorted({k for k, _ in stale}))}; the next aggregate "
+            "recomputes them)"
+            if stale
+            else ""
         )
-        if bad or stale:
-            raise typer.Exit(1)
+    )
+    return bool(bad or stale)
 
 
 @app.command("export", cls=Command)
