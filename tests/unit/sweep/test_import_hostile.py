@@ -350,7 +350,10 @@ def test_a_forged_run_passes_its_digests_but_not_re_simulation(tmp_path: Path) -
     from cascadesweep.summary import run_summary
 
     marker = marker_of(members, forged_key)  # the forger recomputes the summary too
-    marker["summary"] = {**run_summary(forged_key, source._open(forged_key)), "kernel_seconds": 1.0}
+    marker["summary"] = {
+        **run_summary(forged_key, source.open_group(forged_key)),
+        "kernel_seconds": 1.0,
+    }
     set_marker(members, forged_key, marker)
     reseal_run(members, forged_key)
     seal(members)
