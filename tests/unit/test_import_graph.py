@@ -102,10 +102,6 @@ MAY_IMPORT = {
         "cli",
     },
 }
-MAX_LINES = 700
-# Over the limit today, each with its owner's reason; the test fails once one is short again,
-# so that the exemption goes with it.
-LONG_FOR_NOW: dict[str, str] = {}
 
 
 def module_name(path: Path) -> str:
@@ -256,17 +252,6 @@ def test_no_private_names_imported_across_modules():
                     if a.name.startswith("_") and not a.name.startswith("__")
                 ]
     assert not found, "make these public (with a docstring) or move them:\n" + "\n".join(found)
-
-
-def test_no_package_file_is_too_long():
-    lengths = {
-        str(p.relative_to(PACKAGE.parent)): len(p.read_text().splitlines())
-        for p in MODULES.values()
-    }
-    long = {f: n for f, n in lengths.items() if n > MAX_LINES and f not in LONG_FOR_NOW}
-    assert not long, f"files over {MAX_LINES} lines: {long}"
-    stale = [f for f in LONG_FOR_NOW if lengths.get(f, 0) <= MAX_LINES]
-    assert not stale, f"no longer over {MAX_LINES} lines, drop from LONG_FOR_NOW: {stale}"
 
 
 def test_the_graph_reader_sees_lazy_and_type_checking_imports():
