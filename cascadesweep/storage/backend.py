@@ -115,6 +115,14 @@ class Backend(ABC):
         """Write (or replace) one metadata file whole."""
 
     @abstractmethod
+    def write_durable(self, path: str, text: str) -> None:
+        """Write (or replace) one file whole and durably (flushed to disk where it can be)."""
+
+    @abstractmethod
+    def remove_tree(self, path: str) -> None:
+        """Delete a file or folder and everything under it, if it exists."""
+
+    @abstractmethod
     def probe_write(self) -> None:
         """Raise what the file system raises when the store cannot be written."""
 

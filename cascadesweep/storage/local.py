@@ -107,6 +107,18 @@ class LocalBackend(Backend):
         Path(tmp).write_text(text)
         os.replace(tmp, path)
 
+    def write_durable(self, path: str, text: str) -> None:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = f"{path}.{uuid.uuid4().hex}.tmp"
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    def remove_tree(self, path: str) -> None:
+        shutil.rmtree(path, ignore_errors=True)
+
     def probe_write(self) -> None:
         here = self.root
         while not here.exists() and here != here.parent:

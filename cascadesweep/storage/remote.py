@@ -79,6 +79,13 @@ class FsspecBackend(Backend):
     def put_meta(self, path: str, text: str) -> None:
         self.fs.pipe_file(path, text.encode())
 
+    def write_durable(self, path: str, text: str) -> None:
+        self.fs.pipe_file(path, text.encode())  # an object is written whole, or not at all
+
+    def remove_tree(self, path: str) -> None:
+        if self.fs.exists(path):
+            self.fs.rm(path, recursive=True)
+
     def probe_write(self) -> None:
         """Write and remove one small object (proves the endpoint, bucket and credentials)."""
         probe = self.path(f".cascadesweep-probe-{uuid.uuid4().hex}")

@@ -33,14 +33,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import shutil
-import uuid
-from pathlib import Path
 from typing import Any
-
-import fsspec
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import HIST_POINTS, Q_GRID, STATS_VERSION, TOP, RunStats
@@ -79,13 +73,10 @@ class StatsCache:
 
     def __init__(self, store: RunStore):
         self.store = store
-        if not store.local:
-            self.fs, self.root = fsspec.core.url_to_fs(store.url, **store.storage_options)
+        self.backend = store.backend
 
     def _path(self, *parts: str) -> str:
-        if self.store.local:
-            return str(Path(self.store.url).joinpath(STATS, *parts))
-        return "/".join([self.root.rstrip("/"), STATS, *parts])
+        return self.backend.path(STATS, *parts)
 
     def path(
         self,
@@ -195,31 +186,17 @@ class StatsCache:
             self._remove(self._path(key, name))
 
     def _remove(self, path: str) -> None:
-        if self.store.local:
-            shutil.rmtree(path, ignore_errors=True)
-        elif self.fs.exists(path):
-            self.fs.rm(path, recursive=True)
+        self.backend.remove_tree(path)
 
-    # -- raw files -------------------------------------------------------------------------
+    # -- raw files (the store's backend) ---------------------------------------------------
     def _read(self, path: str) -> bytes:
-        if self.store.local:
-            return Path(path).read_bytes()
-        return bytes(self.fs.cat_file(path))
+        return self.backend.read_bytes(path)
 
     def _exists(self, path: str) -> bool:
-        return os.path.exists(path) if self.store.local else bool(self.fs.exists(path))
+        return self.backend.exists(path)
 
     def _put(self, path: str, text: str) -> None:
-        if self.store.local:
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            tmp = f"{path}.{uuid.uuid4().hex}.tmp"
-            with open(tmp, "w") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        else:
-            self.fs.pipe_file(path, text.encode())
+        self.backend.write_durable(path, text)
 
 
 def _kg(definition: AvalancheDefinition | None) -> tuple[int, int]:
