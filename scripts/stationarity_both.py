@@ -32,8 +32,8 @@ def _probe(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
 def _blocks(config: Path, sizes: list[int], etas: list[float]) -> dict[tuple[float, int], list]:
     """(eta, L) -> the block statistics of the sweep's complete runs there."""
     from cascadesweep.jobs.stationarity import run_blocks
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
-    from cascadesweep.sweep.store import RunStore
 
     cfg = load_sweep(config)
     store = RunStore(cfg.store, cfg.store_options)

@@ -43,14 +43,10 @@ from cascadesweep.analysis.scaling import (
     duration_bin_edges,
     fit_binned_average_size,
 )
-from cascadesweep.analysis.selection import (
-    COVERAGE,
-    Selection,
-    SelectionError,
-    choose_window,
-)
+from cascadesweep.analysis.selection import COVERAGE, SelectionError, choose_window
 from cascadesweep.choices import Quantity
 from cascadesweep.errors import AnalysisError
+from cascadesweep.params import Selection
 
 __all__ = [
     "NoSummaryHistograms",
@@ -92,7 +88,7 @@ def selection_windows(
     Parameters
     ----------
     summaries
-        Run key -> marker summary (:class:`cascadesweep.sweep.summary.RunSummary`).
+        Run key -> marker summary (:class:`cascadesweep.summary.RunSummary`).
     rules, selection, window, L_values, eta_values, variant
         As in :func:`~cascadesweep.analysis.finite_size.aggregate_catalogue`.
 

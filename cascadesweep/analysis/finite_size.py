@@ -69,7 +69,7 @@ from cascadesweep.analysis.scaling import (
     ScalingRelations,
     check_scaling_relations,
 )
-from cascadesweep.analysis.selection import Selection, parse_selection, select, windows_from_attrs
+from cascadesweep.analysis.selection import parse_selection, select, windows_from_attrs
 from cascadesweep.analysis.verdicts import (
     COLUMNS,
     FITS,
@@ -79,6 +79,7 @@ from cascadesweep.analysis.verdicts import (
 )
 from cascadesweep.choices import Quantity
 from cascadesweep.errors import CascadesweepError, InputError
+from cascadesweep.params import Selection
 
 __all__ = [
     "STATUS_FITS",

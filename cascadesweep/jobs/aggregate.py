@@ -3,7 +3,7 @@
 ``cascadesweep aggregate FILE`` (:func:`run_aggregate`):
 
 1. loads the sweep file and reads **only complete runs** from its store
-   (:meth:`cascadesweep.sweep.store.RunStore.load_catalogue`), keeping runs on
+   (:meth:`cascadesweep.storage.store.RunStore.load_catalogue`), keeping runs on
    the sweep's grid of ``L`` and ``eta``;
 2. analyses every ``eta`` and threshold rule (a *cell* across sizes) with
    :func:`cascadesweep.analysis.finite_size.aggregate_catalogue`: moments of
@@ -46,24 +46,24 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, aggregate_catalogue
-from cascadesweep.analysis.selection import Selection
+from cascadesweep.analysis.problems import unreliable_reasons
 from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.views import RunsView, SweepView
 from cascadesweep.locations import is_url
+from cascadesweep.params import Selection
 from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:
+    from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import SweepConfig
-    from cascadesweep.sweep.store import RunStore
 
 __all__ = [
     "ROLE_AGGREGATE",
     "AggregateReport",
     "exponents_paths",
-    "reasons",
     "run_aggregate",
     "write_exponents",
 ]
@@ -256,27 +256,21 @@ class AggregateReport:
                     + f"; spontaneous left inside <= {row['spontaneous_fraction_max']:.0%}"
                 )
             if cell.status != "ok":
-                out += [f"    reason {code}: {text}" for code, text in reasons(cell)]
+                out += [
+                    f"    reason {code}: {text}" for code, text in unreliable_reasons(cell.problems)
+                ]
         return out
-
-
-def reasons(cell: CellAnalysis) -> list[tuple[str, str]]:
-    """``(source:code, one-line message)`` of each problem that makes a fit not ``ok``."""
-    return [
-        (f"{p.source}:{p.code}" if p.source else str(p.code), " ".join(p.message.split())[:200])
-        for p in cell.problems
-        if p.unreliable
-    ]
 
 
 def _track(
     cfg: SweepConfig, cells: Sequence[CellAnalysis], csv_path: str, json_path: str
 ) -> dict[str, str]:
-    from cascadesweep.sweep import tracking as tr
+    from cascadesweep.sweep.tracking import ensure_experiment, get_sweep_run_id
+    from cascadesweep.tracking import client as tr
 
     client = tr.tracking_client(cfg.tracking_uri)
-    exp_id = tr.ensure_experiment(client, cfg)
-    parent = tr.get_sweep_run_id(client, cfg)
+    exp_id = ensure_experiment(client, cfg)
+    parent = get_sweep_run_id(client, cfg)
     assert parent is not None
     existing = tr.child_runs(client, exp_id, parent, ROLE_AGGREGATE)
     provenance = tr.provenance_tags()
@@ -397,7 +391,7 @@ def _variants_cells(
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
         from cascadesweep.sweep.cluster import open_client
-        from cascadesweep.sweep.config import ClusterKind
+        from cascadesweep.sweep.settings import ClusterKind
 
         if cluster is None:
             cluster = cfg.cluster.kind is not ClusterKind.LOCAL
@@ -457,7 +451,7 @@ def run_aggregate(
         for a local cluster); False computes them in this process, one run at a time.
     """
     from cascadesweep.analysis.selection import parse_selection
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     say = echo or (lambda _m: None)
     store = RunStore(cfg.store, cfg.store_options)

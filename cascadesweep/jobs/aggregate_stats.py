@@ -27,15 +27,15 @@ from cascadesweep.analysis.finite_size import (
     plan_cells,
     plan_queries,
 )
-from cascadesweep.analysis.selection import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
 from cascadesweep.jobs.views import SweepView
 from cascadesweep.messages import with_progress
+from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
 __all__ = ["aggregate_store"]
 
@@ -57,7 +57,7 @@ def aggregate_store(
     Parameters
     ----------
     cfg, store
-        The sweep config and its :class:`~cascadesweep.sweep.store.RunStore`.
+        The sweep config and its :class:`~cascadesweep.storage.store.RunStore`.
     rules, sel, win
         Rule labels, selection and window.
     client

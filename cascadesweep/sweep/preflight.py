@@ -39,7 +39,8 @@ from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url
 from cascadesweep.preflight import check_output_file, check_output_location
 from cascadesweep.sweep.cluster import check_local_workers, check_scheduler, job_kwargs
-from cascadesweep.sweep.config import ClusterKind, ClusterSettings, SweepConfig
+from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.settings import ClusterKind, ClusterSettings
 
 __all__ = [
     "PreflightError",
@@ -151,7 +152,7 @@ def check_store(cfg: SweepConfig) -> list[str]:
     protocol is usable here, then one empty probe object is written and removed
     under its root, which proves the endpoint, the bucket and the credentials.
     """
-    from cascadesweep.sweep.store import RunStore
+    from cascadesweep.storage.store import RunStore
 
     try:
         check_output_location(cfg.store, "store", exists_ok=True)

@@ -33,18 +33,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import shutil
-import uuid
-from pathlib import Path
 from typing import Any, NamedTuple
-
-import fsspec
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
 from cascadesweep.analysis.run_stats import HIST_POINTS, Q_GRID, STATS_VERSION, TOP, RunStats
-from cascadesweep.sweep.store import RunStore
+from cascadesweep.storage.store import RunStore
 
 __all__ = ["STATS", "STATS_ATTR", "StatsCache", "entry_digest", "entry_name"]
 
@@ -79,13 +73,10 @@ class StatsCache:
 
     def __init__(self, store: RunStore):
         self.store = store
-        if not store.local:
-            self.fs, self.root = fsspec.core.url_to_fs(store.url, **store.storage_options)
+        self.backend = store.backend
 
     def _path(self, *parts: str) -> str:
-        if self.store.local:
-            return str(Path(self.store.url).joinpath(STATS, *parts))
-        return "/".join([self.root.rstrip("/"), STATS, *parts])
+        return self.backend.path(STATS, *parts)
 
     def path(
         self,
@@ -148,16 +139,16 @@ class StatsCache:
         """Delete the entries of runs that are no longer complete and of other versions.
 
         ``complete`` is the set of complete run keys
-        (:meth:`~cascadesweep.sweep.store.RunStore.complete_keys`). An entry of
+        (:meth:`~cascadesweep.storage.store.RunStore.complete_keys`). An entry of
         a recomputed run is replaced when next read, so only these two kinds
         outlive their use. Returns the number of entries deleted; the runs are
         never touched.
         """
         version = f"v{STATS_VERSION}-"
         n = 0
-        for key in self.store._children(STATS):  # the store's own listing
+        for key in self.store.children(STATS):  # the store's own listing
             gone = key not in complete
-            for entry in self.store._children(STATS, key):
+            for entry in self.store.children(STATS, key):
                 if gone or not entry.startswith(version):
                     self._remove(self._path(key, entry))
                     n += 1
@@ -173,10 +164,10 @@ class StatsCache:
         """
         bad = []
         version = f"v{STATS_VERSION}-"
-        for key in self.store._children(STATS):
+        for key in self.store.children(STATS):
             if keys is not None and key not in keys:
                 continue
-            for name in self.store._children(STATS, key):
+            for name in self.store.children(STATS, key):
                 if not name.startswith(version):
                     continue
                 try:
@@ -195,31 +186,17 @@ class StatsCache:
             self._remove(self._path(key, name))
 
     def _remove(self, path: str) -> None:
-        if self.store.local:
-            shutil.rmtree(path, ignore_errors=True)
-        elif self.fs.exists(path):
-            self.fs.rm(path, recursive=True)
+        self.backend.remove_tree(path)
 
-    # -- raw files -------------------------------------------------------------------------
+    # -- raw files (the store's backend) ---------------------------------------------------
     def _read(self, path: str) -> bytes:
-        if self.store.local:
-            return Path(path).read_bytes()
-        return bytes(self.fs.cat_file(path))
+        return self.backend.read_bytes(path)
 
     def _exists(self, path: str) -> bool:
-        return os.path.exists(path) if self.store.local else bool(self.fs.exists(path))
+        return self.backend.exists(path)
 
     def _put(self, path: str, text: str) -> None:
-        if self.store.local:
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            tmp = f"{path}.{uuid.uuid4().hex}.tmp"
-            with open(tmp, "w") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        else:
-            self.fs.pipe_file(path, text.encode())
+        self.backend.write_durable(path, text)
 
 
 def _kg(definition: AvalancheDefinition | None) -> tuple[int, int]:

@@ -19,9 +19,9 @@ from sweep_helpers import assert_same_run, cli_process, write_sweep
 from sweep_helpers import cli as cli_in_process
 
 from cascadesweep.errors import StoreError
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.store import RunStore
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
 

@@ -39,7 +39,8 @@ from sweep_helpers import (
 
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.plan import plan_runs
-from cascadesweep.sweep.tracking import TAG_ROLE, TAG_STALE, tracking_client
+from cascadesweep.sweep.tracking import TAG_STALE
+from cascadesweep.tracking.client import TAG_ROLE, tracking_client
 
 pytestmark = pytest.mark.integration
 

@@ -32,8 +32,8 @@ from sweep_helpers import (
 )
 
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.outage import HTTP_LIMITS, request_give_up_seconds
 from cascadesweep.sweep.plan import plan_runs
+from cascadesweep.tracking.outage import HTTP_LIMITS, request_give_up_seconds
 
 pytestmark = pytest.mark.integration
 

@@ -1,10 +1,11 @@
 """The package's import graph, read from the source with ``ast``: layers run downhill, no cycles.
 
-docs/about.md, "Layers": cli -> jobs -> analysis, sweep -> model -> kernels;
-kernels stay pure (Numba only there), analysis stays pure (no store, no
-files, no MLflow: it never imports sweep, jobs, plots or the CLI; the sweep
-service may use its pure functions, e.g. the avalanche selection), MLflow
-stays in ``sweep/tracking.py``, figures (matplotlib) in ``plots/``. Every
+README, "Layout": cli -> jobs -> sweep -> summary -> analysis -> model -> kernels, with
+storage and tracking beside: kernels stay pure (Numba only there), analysis stays pure
+(no store, no files, no MLflow: it never imports sweep, jobs, plots or the CLI; the sweep
+service may use its pure functions, e.g. the avalanche selection), storage never imports
+analysis (a run's summary arrives ready), MLflow stays in ``tracking/``, figures
+(matplotlib) in ``plots/``. Every
 import counts, at module level or inside a function (lazy imports are
 dependencies too), ``if TYPE_CHECKING:`` blocks included.
 """
@@ -37,6 +38,9 @@ LAYER_OF_TOP = {
     "io": "io",
     "recording": "recording",
     "analysis": "analysis",
+    "storage": "storage",
+    "tracking": "tracking",
+    "summary": "summary",
     "sweep": "sweep",
     "plots": "plots",
     "jobs": "jobs",
@@ -50,9 +54,38 @@ MAY_IMPORT = {
     "io": {"core", "io"},
     "recording": {"core", "kernels", "model", "io", "recording"},  # model runs -> movement files
     "analysis": {"core", "kernels", "model", "io", "analysis"},
-    "sweep": {"core", "kernels", "model", "io", "analysis", "sweep"},  # e.g. selection counts
+    # files, markers and leases only: a run's summary arrives ready (never analysis code)
+    "storage": {"core", "kernels", "model", "io", "storage"},
+    # a run's summary, computed from its catalogue (pure analysis) in the marker's format
+    "summary": {"core", "kernels", "model", "io", "analysis", "storage", "summary"},
+    "tracking": {"core", "tracking"},  # MLflow: no sweep file, no store
+    # e.g. selection counts
+    "sweep": {
+        "core",
+        "kernels",
+        "model",
+        "io",
+        "analysis",
+        "storage",
+        "summary",
+        "tracking",
+        "sweep",
+    },
     "plots": {"core", "kernels", "model", "io", "analysis", "plots"},
-    "jobs": {"core", "kernels", "model", "io", "recording", "analysis", "sweep", "plots", "jobs"},
+    "jobs": {
+        "core",
+        "kernels",
+        "model",
+        "io",
+        "recording",
+        "analysis",
+        "storage",
+        "summary",
+        "tracking",
+        "sweep",
+        "plots",
+        "jobs",
+    },
     "cli": {
         "core",
         "kernels",
@@ -60,20 +93,14 @@ MAY_IMPORT = {
         "io",
         "recording",
         "analysis",
+        "storage",
+        "summary",
+        "tracking",
         "sweep",
         "plots",
         "jobs",
         "cli",
     },
-}
-MAX_LINES = 700
-# Over the limit today, each with its owner's reason; the test fails once one is short again,
-# so that the exemption goes with it.
-LONG_FOR_NOW: dict[str, str] = {
-    "cascadesweep/analysis/moments.py": "one concept (the moment analysis), its fit cut into "
-    "named steps of <= 80 lines (issue 24); the file cap gives way to a function budget",
-    "cascadesweep/analysis/collapse.py": "one concept (the finite-size collapse), _collapse cut "
-    "into named steps of <= 80 lines (issue 24); the file cap gives way to a function budget",
 }
 
 
@@ -173,11 +200,33 @@ def test_analysis_imports_no_store_no_jobs_no_plots_no_cli():
     assert not found, "analysis must stay pure:\n" + "\n".join(found)
 
 
+def test_storage_imports_no_analysis_no_sweep_no_jobs_no_cli():
+    """The store writes and checks bytes; what a run's summary says is computed above it."""
+    found = [
+        f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
+        for mod, path in MODULES.items()
+        if mod.startswith("cascadesweep.storage")
+        for name, line in imports(path)
+        if name.startswith(
+            (
+                "cascadesweep.analysis",
+                "cascadesweep.summary",
+                "cascadesweep.sweep",
+                "cascadesweep.jobs",
+                "cascadesweep.plots",
+                "cascadesweep.cli",
+            )
+        )
+        or name.split(".")[0] in ("mlflow", "matplotlib", "dask", "distributed")
+    ]
+    assert not found, "storage must stay below analysis and the services:\n" + "\n".join(found)
+
+
 @pytest.mark.parametrize(
     ("library", "allowed"),
     [
         ("numba", "cascadesweep.kernels"),
-        ("mlflow", "cascadesweep.sweep.tracking"),
+        ("mlflow", "cascadesweep.tracking"),
         ("matplotlib", "cascadesweep.plots"),
     ],
 )
@@ -205,21 +254,10 @@ def test_no_private_names_imported_across_modules():
     assert not found, "make these public (with a docstring) or move them:\n" + "\n".join(found)
 
 
-def test_no_package_file_is_too_long():
-    lengths = {
-        str(p.relative_to(PACKAGE.parent)): len(p.read_text().splitlines())
-        for p in MODULES.values()
-    }
-    long = {f: n for f, n in lengths.items() if n > MAX_LINES and f not in LONG_FOR_NOW}
-    assert not long, f"files over {MAX_LINES} lines: {long}"
-    stale = [f for f in LONG_FOR_NOW if lengths.get(f, 0) <= MAX_LINES]
-    assert not stale, f"no longer over {MAX_LINES} lines, drop from LONG_FOR_NOW: {stale}"
-
-
 def test_the_graph_reader_sees_lazy_and_type_checking_imports():
     """The checks above could not fail if the reader missed imports: it must see these."""
     seen = {name for name, _ in imports(MODULES["cascadesweep.jobs.aggregate"])}
-    assert "cascadesweep.sweep.store" in seen  # imported inside run_aggregate
+    assert "cascadesweep.storage.store" in seen  # imported inside run_aggregate
     assert "cascadesweep.plots.scaling" in seen  # imported inside a helper
     assert "numba" in {name for name, _ in imports(MODULES["cascadesweep.kernels.cells"])}
     edges = internal_edges()

@@ -13,7 +13,6 @@ from tracks_helpers import (
 
 from cascadesweep.analysis.tracks import (
     TrackSettings,
-    analyse_tracks,
     count_active_frames,
     select_threshold_interval,
     threshold_scan,
@@ -22,6 +21,7 @@ from cascadesweep.analysis.trajectories import TrajectoryWarning
 from cascadesweep.catalogue import validate_catalogue
 from cascadesweep.errors import InputError
 from cascadesweep.io import make_trajectories
+from cascadesweep.jobs.track_pipeline import analyse_tracks
 
 SMALL = TrackSettings(thresholds=(0.2, 0.3, 0.4), min_avalanches=20, trace_frames=50)
 

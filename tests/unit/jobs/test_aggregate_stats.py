@@ -21,9 +21,9 @@ from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.synthetic import with_perturbations
 from cascadesweep.jobs.aggregate import run_aggregate
 from cascadesweep.params import Selection
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name
-from cascadesweep.sweep.store import RunStore
 
 ETA, RULES, PERIOD = 0.2, (2.5, 2.8), 100
 TAUS_SEEDS = ((1.5, 1), (1.3, 2))  # (tau_s, seed) of each rule

@@ -28,8 +28,8 @@ from cascadesweep.analysis.finite_size import (
 from cascadesweep.analysis.run_stats import answer_query, compute_run_stats
 from cascadesweep.analysis.selection import Selection
 from cascadesweep.jobs.aggregate import run_aggregate
+from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
-from cascadesweep.sweep.store import RunStore
 
 RULES = ["c2.5", "c2.8"]
 
