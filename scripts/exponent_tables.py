@@ -34,14 +34,7 @@ import sys
 from pathlib import Path
 
 import yaml
-
-EXPONENTS = ("tau_s", "D", "tau_t", "z")
-PAPER = {  # Table I of the paper: (eta, rule) -> exponent -> value
-    (0.2, "c2.5"): {"tau_s": 1.73, "D": 2.01, "tau_t": 4.03, "z": 0.39},
-    (0.2, "c2.8"): {"tau_s": 0.99, "D": 2.06, "tau_t": 0.26, "z": 0.50},
-    (0.3, "c2.5"): {"tau_s": 1.69, "D": 2.01, "tau_t": 3.49, "z": 0.42},
-    (0.3, "c2.8"): {"tau_s": 1.04, "D": 2.03, "tau_t": 0.57, "z": 0.52},
-}
+from _paper import EXPONENTS, PAPER, pm
 
 
 def _model(config: Path, scale: str | None) -> tuple[list[int], str]:
@@ -80,14 +73,6 @@ def _aggregate(
     return json.loads(Path(table).with_suffix(".json").read_text())["rows"]
 
 
-def _pm(row: dict, name: str) -> str:
-    v = row.get(name)
-    if v is None or v != v:
-        return "-"
-    err, sys_ = (row.get(name + s, float("nan")) for s in ("_err", "_sys"))
-    return f"{v:.2f} ± {err:.2f} ± {sys_:.2f}"
-
-
 def _figure(rows: list[dict], out: Path) -> None:
     import matplotlib
 
@@ -100,7 +85,7 @@ def _figure(rows: list[dict], out: Path) -> None:
     styles = {}
     for col, (eta, rule) in enumerate(cells):
         for ax, name in zip(axes[:, col], ("z", "D"), strict=True):
-            paper = PAPER.get((eta, rule), {}).get(name)
+            paper = PAPER.get((eta, rule), {}).get(name, (None, 0.0))[0]
             if paper is not None:
                 ax.axhspan(paper - 0.05, paper + 0.05, color="0.85", zorder=0)
             keys = sorted(
@@ -189,7 +174,7 @@ def main() -> None:
         lines.append(
             f"| {r['update']} | {r['sizes']} | {r['eta']:g} | {r['rule']} | {r['selection']}"
             f" | {r['min_active']} | {r['merge_gap']} | {r['n_avalanches']} | "
-            + " | ".join(_pm(r, e) for e in EXPONENTS)
+            + " | ".join(pm(r, e) for e in EXPONENTS)
             + " |"
         )
     (args.out / "table.md").write_text("\n".join(lines) + "\n")

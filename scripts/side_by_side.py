@@ -17,22 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-EXPONENTS = ("tau_s", "D", "tau_t", "z")
-NAMES = {"tau_s": "τ_s", "D": "D", "tau_t": "τ_t", "z": "z"}
-PAPER = {  # Table I of the paper
-    (0.2, "c2.5"): {"tau_s": "1.73(5)", "D": "2.01(2)", "tau_t": "4.03(5)", "z": "0.39(5)"},
-    (0.2, "c2.8"): {"tau_s": "0.99(5)", "D": "2.06(2)", "tau_t": "0.26(4)", "z": "0.50(5)"},
-    (0.3, "c2.5"): {"tau_s": "1.69(5)", "D": "2.01(2)", "tau_t": "3.49(5)", "z": "0.42(5)"},
-    (0.3, "c2.8"): {"tau_s": "1.04(5)", "D": "2.03(2)", "tau_t": "0.57(5)", "z": "0.52(5)"},
-}
-
-
-def _pm(row: dict, name: str) -> str:
-    v = row.get(name)
-    if v is None or v != v:
-        return "-"
-    err, sys_ = (row.get(name + s, float("nan")) for s in ("_err", "_sys"))
-    return f"{v:.2f} ± {err:.2f} ± {sys_:.2f}"
+from _paper import EXPONENTS, PAPER, paper_text, pm
 
 
 def _drifting(summary: dict, eta: float, rule: str) -> str:
@@ -53,11 +38,11 @@ def _table(reports: dict[str, dict]) -> list[str]:
         key=lambda k: (k[0], k[1], ["all", "induced", "first", "response"].index(k[2])),
     )
     for eta, rule, sel in keys:
-        paper = PAPER.get((eta, rule))
+        paper = (eta, rule) in PAPER
         if paper and sel == "all":
             out.append(
                 f"| {eta:g} | {rule} | paper (Table I) | | | "
-                + " | ".join(paper[e] for e in EXPONENTS)
+                + " | ".join(paper_text(eta, rule, e) for e in EXPONENTS)
                 + " | |"
             )
         for label, s in reports.items():
@@ -77,14 +62,14 @@ def _table(reports: dict[str, dict]) -> list[str]:
             drift = _drifting(s, eta, rule)
             out.append(
                 f"| {eta:g} | {rule} | {sel} | {label} | {lo:g}-{hi:g} | "
-                + " | ".join(_pm(row, e) for e in EXPONENTS)
+                + " | ".join(pm(row, e) for e in EXPONENTS)
                 + f" | {drift} |"
             )
             from48 = conv.get((48.0, hi)) or conv.get((48, hi))
             if from48:
                 out.append(
                     f"| {eta:g} | {rule} | {sel} | {label} | 48-{hi:g} | "
-                    + " | ".join(_pm(from48, e) for e in EXPONENTS)
+                    + " | ".join(pm(from48, e) for e in EXPONENTS)
                     + " | |"
                 )
     return out
@@ -101,7 +86,7 @@ def _convergence(reports: dict[str, dict], selection: str) -> list[str]:
                 continue
             out.append(
                 f"| {c['eta']:g} | {c['rule']} | {label} | {c['L_min']:g}-{c['L_max']:g} | "
-                f"{_pm(c, 'D')} | {_pm(c, 'z')} |"
+                f"{pm(c, 'D')} | {pm(c, 'z')} |"
             )
     return out
 
