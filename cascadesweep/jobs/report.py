@@ -44,7 +44,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.cell_stats import ccdf_points, pooled_quantile
-from cascadesweep.analysis.finite_size import Bootstrap
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis
 from cascadesweep.analysis.turning import (
     estimate_turning_cutoff,
     order_parameter_table,
@@ -58,8 +58,10 @@ from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
 from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
+from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
+    from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.sweep.config import SweepConfig
 
 __all__ = ["PAPER_PHI_C_FACTOR", "PAPER_TABLE_I", "ReportResult", "build_report"]
@@ -299,45 +301,46 @@ def _distributions_section(
             ]
 
 
-def _fss_section(
-    by_selection: dict[str, SelectionData], out: Path, res: ReportResult, lines: list[str]
-) -> None:
+def _fss_row(cell: CellAnalysis, data: SelectionData) -> dict[str, Any]:
+    """One finite-size cell's row of the summary: its fit, verdict reasons and s99 / N per L."""
     from cascadesweep.analysis.problems import unreliable_reasons
-    from cascadesweep.analysis.verdicts import FITS, RULE_TEXT
+    from cascadesweep.analysis.verdicts import FITS
+
+    row = {"variant": cell.variant, **cell.row()}
+    row["reasons"] = (
+        [list(r) for r in unreliable_reasons(cell.problems)] if cell.status != "ok" else []
+    )
+    row["fits"] = "/".join(str(cell.fits[f]) for f in FITS) if cell.fits else "-"
+    # System-wide rearrangements: largest avalanches relative to N = L^2 per L.
+    stats = [st for st in data.of(cell.variant, cell.eta, cell.rule) if st.n > 0]
+    row["s99_over_N"] = {
+        int(L): pooled_quantile([st for st in stats if st.L == L], "size", 0.99) / L**2
+        for L in cell.L
+    }
+    return row
+
+
+def _fss_figures(
+    cell: CellAnalysis, tag: str, out: Path, res: ReportResult
+) -> list[tuple[str, str]]:
+    """A cell's finite-size figure and its sigma(q) figures: (caption, link) each."""
     from cascadesweep.plots import panel_label
     from cascadesweep.plots.scaling import plot_finite_size_scaling, plot_sigma_q
 
-    rows = []
-    figs = []
-    for selection, data in by_selection.items():
-        order = sorted(data.cells, key=lambda c: (LEADER_VARIANTS.index(c.variant), c.rule, c.eta))
-        for cell in with_progress(order, f"figures {selection}", unit="cell"):
-            variant, eta, lab = cell.variant, cell.eta, cell.rule
-            row = {"variant": variant, **cell.row()}
-            row["reasons"] = (
-                [list(r) for r in unreliable_reasons(cell.problems)] if cell.status != "ok" else []
-            )
-            row["fits"] = "/".join(str(cell.fits[f]) for f in FITS) if cell.fits else "-"
-            # System-wide rearrangements: largest avalanches relative to N = L^2 per L.
-            stats = [st for st in data.of(variant, eta, lab) if st.n > 0]
-            row["s99_over_N"] = {
-                int(L): pooled_quantile([st for st in stats if st.L == L], "size", 0.99) / L**2
-                for L in cell.L
-            }
-            rows.append(row)
-            tag = f"{variant}_eta{eta:g}_{lab}_{selection}"
-            fig = plot_finite_size_scaling(cell)
-            for ax, letter in zip(fig.axes, "abcd", strict=True):
-                panel_label(ax, letter)
-            figs.append((tag, _save(fig, out, f"fss_{tag}", res)))
-            for mom, q in ((cell.sizes, "size"), (cell.durations, "duration")):
-                if mom is not None:
-                    name = _save(plot_sigma_q(mom), out, f"sigma_q_{tag}_{q}", res)
-                    figs.append((f"{tag} σ(q) {q}", name))
-    if not rows:
-        return
-    res.numbers["finite_size_scaling"] = rows
-    lines += [
+    fig = plot_finite_size_scaling(cell)
+    for ax, letter in zip(fig.axes, "abcd", strict=True):
+        panel_label(ax, letter)
+    figs = [(tag, _save(fig, out, f"fss_{tag}", res))]
+    for mom, q in ((cell.sizes, "size"), (cell.durations, "duration")):
+        if mom is not None:
+            name = _save(plot_sigma_q(mom), out, f"sigma_q_{tag}_{q}", res)
+            figs.append((f"{tag} σ(q) {q}", name))
+    return figs
+
+
+def _fss_table(rows: list[dict[str, Any]]) -> list[str]:
+    """The finite-size section's heading, its explanation and its table of exponents."""
+    lines = [
         "## Finite-size scaling (Fig. 5, SF3, SF5, SF6) and Table I",
         "",
         "Moment analysis over L (D, τ_s from sizes; z, τ_t from durations). Each exponent is",
@@ -363,7 +366,14 @@ def _fss_section(
             f"{_fmt2(r, 'tau_t')} | {_fmt2(r, 'z')} | {_fmt2(r, 'm')} | {r['fits']} | "
             f"{r['status'].split(':', 1)[0]} |"
         )
-    lines += [
+    return lines
+
+
+def _fss_against_paper(rows: list[dict[str, Any]]) -> list[str]:
+    """The perturbed leader's exponents beside Table I's, with |Δ|/σ on the total errors."""
+    from cascadesweep.analysis.verdicts import RULE_TEXT
+
+    lines = [
         "",
         "`fits`: the status of the moments / `<s>(t)` / size collapse / duration collapse. "
         + RULE_TEXT,
@@ -389,6 +399,12 @@ def _fss_section(
                 f"| {r['selection']} | {r['eta']:g} | {r['rule']} | {name} | {_fmt2(r, name)} | "
                 f"{_fmt(pv, pe)} | {_fmt(dz, None, 1)} |"
             )
+    return lines
+
+
+def _fss_notes(rows: list[dict[str, Any]], by_selection: dict[str, SelectionData]) -> list[str]:
+    """Why fits are not ``ok``, collapse quality, sizes left out and s99 / N, as lists."""
+    lines = []
     why = [r for r in rows if r["reasons"]]
     if why:
         lines += ["", "Why a fit is not `ok` (problem code: what was found):", ""]
@@ -417,6 +433,24 @@ def _fss_section(
         fr = ", ".join(f"L={L}: {v:.2f}" for L, v in r["s99_over_N"].items())
         lines.append(f"- {r['variant']}, {r['selection']}, η={r['eta']:g}, {r['rule']}: {fr}")
     lines.append("")
+    return lines
+
+
+def _fss_section(
+    by_selection: dict[str, SelectionData], out: Path, res: ReportResult, lines: list[str]
+) -> None:
+    rows = []
+    figs = []
+    for selection, data in by_selection.items():
+        order = sorted(data.cells, key=lambda c: (LEADER_VARIANTS.index(c.variant), c.rule, c.eta))
+        for cell in with_progress(order, f"figures {selection}", unit="cell"):
+            rows.append(_fss_row(cell, data))
+            tag = f"{cell.variant}_eta{cell.eta:g}_{cell.rule}_{selection}"
+            figs += _fss_figures(cell, tag, out, res)
+    if not rows:
+        return
+    res.numbers["finite_size_scaling"] = rows
+    lines += _fss_table(rows) + _fss_against_paper(rows) + _fss_notes(rows, by_selection)
     for tag, name in figs:
         lines += [f"![{tag}]({name})", ""]
 
@@ -501,6 +535,120 @@ def _standard_section(
     lines.append("")
 
 
+def _report_keys(
+    cfg: SweepConfig, summaries: dict[str, dict[str, Any]], keys: Iterable[str] | None
+) -> list[str]:
+    """The complete runs to report: ``keys`` (default: those the sweep file plans) in the store."""
+    from cascadesweep.sweep.plan import plan_runs
+
+    if keys is None:
+        keys = [spec.key for spec in plan_runs(cfg, summaries) if spec.key in summaries]
+    chosen = sorted(set(keys) & set(summaries))
+    if not chosen:
+        raise StoreError(f"no complete runs of sweep {cfg.name} in {cfg.store}")
+    return chosen
+
+
+def _gather_selections(
+    cfg: SweepConfig,
+    store: RunsView,
+    mine: dict[str, dict[str, Any]],
+    rules: list[str],
+    chosen: Sequence[Selection],
+    boot: Bootstrap,
+    *,
+    definition: AvalancheDefinition,
+    client: Any,
+    cluster: bool,
+    say: Echo,
+) -> dict[str, SelectionData]:
+    """Per-run statistics of every selection the sections draw, on ``client`` or the cluster."""
+    from cascadesweep.analysis.cell_stats import NoSummaryHistograms
+    from cascadesweep.sweep.cluster import open_client
+
+    present = {str(s.get("variant", "")) for s in mine.values()}
+    leaders = [v for v in LEADER_VARIANTS if v in present]
+    wanted = {name: list(leaders) for name in chosen}
+    if "standard" in present:
+        wanted.setdefault(Selection.ALL, []).append("standard")
+    try:
+        with contextlib.ExitStack() as stack:
+            if client is None and cluster:
+                client = stack.enter_context(open_client(cfg, echo=say))
+            return gather(
+                store,
+                mine,
+                rules,
+                wanted,
+                window=cfg.analysis.window,
+                client=client,
+                say=say,
+                boot=boot,
+                fss_variants=leaders,
+                definition=definition,
+            )
+    except NoSummaryHistograms as exc:
+        raise StoreError(
+            f"{exc}: the report needs them for selection {', '.join(chosen)}; "
+            "`cascadesweep aggregate --catalogue` still analyses these runs"
+        ) from None
+
+
+def _report_header(
+    cfg: SweepConfig, mine: dict[str, dict[str, Any]], n_av: int, definition: AvalancheDefinition
+) -> list[str]:
+    """The summary's title, the sweep's description, the store, the definition and the scope."""
+    from cascadesweep.analysis.verdicts import scope_note
+
+    lines = [
+        f"# cascadesweep report: {cfg.name}",
+        "",
+        f"{cfg.description}".strip(),
+        "",
+        f"Store `{redact(cfg.store)}`: {len(mine)} complete runs, {n_av} avalanches.",
+        "",
+        f"Avalanches: a frame is active when at least {definition.min_active} followers "
+        f"turn, bursts at most {definition.merge_gap} quiet frames apart are one avalanche "
+        "(docs/avalanche_definitions.md).",
+        "",
+    ]
+    scope = scope_note(float(s["L"]) for s in mine.values() if "L" in s)
+    return lines + ([scope, ""] if scope else [])
+
+
+def _model_checks(
+    store: RunsView,
+    mine: dict[str, dict[str, Any]],
+    rules: list[str],
+    fss: dict[str, SelectionData],
+    out: Path,
+    res: ReportResult,
+    lines: list[str],
+    *,
+    n_boot: int,
+    seed: int,
+    say: Echo,
+) -> None:
+    """The effective-exponent, convergence and stationarity sections, in that order."""
+    from cascadesweep.jobs.convergence import convergence_section
+    from cascadesweep.jobs.report_effective import effective_section
+
+    def save(fig: Any, name: str) -> str:
+        return _save(fig, out, name, res)
+
+    eff = effective_section(fss, save, lines)
+    if eff:
+        res.numbers["effective_exponents"] = eff
+    conv = convergence_section(
+        fss, LEADER_VARIANTS, PAPER_TABLE_I, save, lines, n_boot=n_boot, seed=seed, echo=say
+    )
+    if conv:
+        res.numbers["convergence"] = conv
+    stat = stationarity_section(store, mine, sorted(mine), rules, save, lines, say)
+    if stat:
+        res.numbers["stationarity"] = stat
+
+
 def build_report(
     cfg: SweepConfig,
     out: str | Path,
@@ -551,15 +699,9 @@ def build_report(
         The store holds no complete run of this sweep, or its runs' summaries
         cannot give an induced selection's windows.
     """
-    from cascadesweep.analysis.cell_stats import NoSummaryHistograms
     from cascadesweep.analysis.definitions import AvalancheDefinition
-    from cascadesweep.analysis.selection import Selection, parse_selection
-    from cascadesweep.analysis.verdicts import scope_note
-    from cascadesweep.jobs.convergence import convergence_section
-    from cascadesweep.jobs.report_effective import effective_section
+    from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.storage.store import RunStore
-    from cascadesweep.sweep.cluster import open_client
-    from cascadesweep.sweep.plan import plan_runs
     from cascadesweep.sweep.settings import ClusterKind
 
     say = echo or (lambda _m: None)
@@ -573,18 +715,9 @@ def build_report(
     # what counts as one avalanche (a config without the options: the kernel's own)
     definition = getattr(cfg.analysis, "definition", None) or AvalancheDefinition()
     summaries = store.summaries() if store.exists() else {}
-    if keys is None:
-        keys = [spec.key for spec in plan_runs(cfg, summaries) if spec.key in summaries]
-    keys = sorted(set(keys) & set(summaries))
-    if not keys:
-        raise StoreError(f"no complete runs of sweep {cfg.name} in {cfg.store}")
+    keys = _report_keys(cfg, summaries, keys)
     mine = {k: summaries[k] for k in keys}
     n_av = sum(int(sum(s["n_avalanches"])) for s in mine.values())
-    present = {str(s.get("variant", "")) for s in mine.values()}
-    leaders = [v for v in LEADER_VARIANTS if v in present]
-    wanted = {name: list(leaders) for name in chosen}
-    if "standard" in present:
-        wanted.setdefault(Selection.ALL, []).append("standard")
     rules = sorted({str(r) for s in mine.values() for r in s.get("rules", [])})
     if cluster is None:
         cluster = cfg.cluster.kind is not ClusterKind.LOCAL
@@ -592,68 +725,28 @@ def build_report(
     res = ReportResult(out=out)
     say(f"report {cfg.name}: {len(keys)} complete runs, {n_av} avalanches")
     prune_cache(store, set(summaries), say)
-    try:
-        with contextlib.ExitStack() as stack:
-            if client is None and cluster:
-                client = stack.enter_context(open_client(cfg, echo=say))
-            by_selection = gather(
-                store,
-                mine,
-                rules,
-                wanted,
-                window=cfg.analysis.window,
-                client=client,
-                say=say,
-                boot=Bootstrap(n_boot, collapse_boot, seed),
-                fss_variants=leaders,
-                definition=definition,
-            )
-    except NoSummaryHistograms as exc:
-        raise StoreError(
-            f"{exc}: the report needs them for selection {', '.join(chosen)}; "
-            "`cascadesweep aggregate --catalogue` still analyses these runs"
-        ) from None
+    boot = Bootstrap(n_boot, collapse_boot, seed)
+    by_selection = _gather_selections(
+        cfg,
+        store,
+        mine,
+        rules,
+        chosen,
+        boot,
+        definition=definition,
+        client=client,
+        cluster=cluster,
+        say=say,
+    )
     runs = load_runs(store, keys)
-    lines = [
-        f"# cascadesweep report: {cfg.name}",
-        "",
-        f"{cfg.description}".strip(),
-        "",
-        f"Store `{redact(cfg.store)}`: {len(keys)} complete runs, {n_av} avalanches.",
-        "",
-        f"Avalanches: a frame is active when at least {definition.min_active} followers "
-        f"turn, bursts at most {definition.merge_gap} quiet frames apart are one avalanche "
-        "(docs/avalanche_definitions.md).",
-        "",
-    ]
-    scope = scope_note(float(s["L"]) for s in mine.values() if "L" in s)
-    lines += [scope, ""] if scope else []
+    lines = _report_header(cfg, mine, n_av, definition)
     rule = cfg.grid.thresholds[0].label
     _turning_section(runs, out, res, lines)
     _activity_section(store, runs, out, res, lines, rule)
     _distributions_section(by_selection[chosen[0].value], out, res, lines)
     fss = {sel.value: by_selection[sel.value] for sel in chosen}
     _fss_section(fss, out, res, lines)
-    eff = effective_section(fss, lambda fig, name: _save(fig, out, name, res), lines)
-    if eff:
-        res.numbers["effective_exponents"] = eff
-    conv = convergence_section(
-        fss,
-        LEADER_VARIANTS,
-        PAPER_TABLE_I,
-        lambda fig, name: _save(fig, out, name, res),
-        lines,
-        n_boot=n_boot,
-        seed=seed,
-        echo=say,
-    )
-    if conv:
-        res.numbers["convergence"] = conv
-    stat = stationarity_section(
-        store, mine, keys, rules, lambda fig, name: _save(fig, out, name, res), lines, say
-    )
-    if stat:
-        res.numbers["stationarity"] = stat
+    _model_checks(store, mine, rules, fss, out, res, lines, n_boot=n_boot, seed=seed, say=say)
     _order_section(runs, out, res, lines)
     _standard_section(by_selection.get("all"), out, res, lines)
     res.markdown = "\n".join(lines) + "\n"

@@ -25,14 +25,6 @@ OVER_BUDGET: dict[str, str] = {
     ),
     # issue 24: split by fsspath branch
     "analysis/scaling.py::fit_binned_average_size": "an analysis fit (fsspath branch's area)",
-    "jobs/report.py::_fss_section": (
-        "the report's finite-size section (figures and table built together); outside the "
-        "house branch's area: to split in the report job's own change"
-    ),
-    "jobs/report.py::build_report": (
-        "the report job's sequence of sections; outside the house branch's area: to split "
-        "in the report job's own change"
-    ),
     "model.py::Simulation.__init__": (
         "allocates every array the kernel's named groups hold, in one place beside their "
         "validation; outside the house branch's area"
