@@ -247,14 +247,76 @@ def fit_binned_average_size(
         raise InputError(f"need 1 <= t_min < t_max, got t_min={t_min}, t_max={t_max}")
     if cnt.sum() == 0:
         raise AnalysisError("no avalanches for <s>(t)")
+    total, s_mean, t_mean, s_err = _bin_means(cnt, ssum, s2sum, tsum)
+    filled = total >= min_count
+    problems: list[Problem] = []
+    t_hi, used = _fit_range(cnt, t_mean, filled, t_min, t_max, min_count, problems)
+    w_fit = _fit_weights(s_mean, s_err, used)
+    x, y = np.log(t_mean[used]), np.log(s_mean[used])
+    m, logA = _wls(x, y, w_fit[used])
+
+    if weights is None:
+        run_strata = np.zeros(n_runs, np.int64)
+        weights = bootstrap_weights(run_strata, n_boot, np.random.default_rng(seed))
+    elif weights.ndim != 2 or weights.shape[1] != n_runs:
+        raise InputError(f"weights must have shape (B, {n_runs}), got {weights.shape}")
+    reps = _bootstrap_slopes(weights, cnt[:, used], ssum[:, used], tsum[:, used], w_fit[used])
+    good = np.isfinite(reps)
+    m_err = float(np.std(reps[good], ddof=1)) if good.sum() > 1 else float("nan")
+    if not np.isfinite(m_err) or n_runs < 2:
+        problems.append(
+            Problem.of(ProblemCode.NO_BOOTSTRAP_ERROR, "no bootstrap error (fewer than 2 runs)")
+        )
+    sens = _range_refits(t_mean, s_mean, w_fit, filled, t_min, t_hi) if sensitivity else []
+    m_sys = max((abs(d["m"] - m) for d in sens), default=float("nan"))
+    reliable = is_reliable(problems)
+    return AverageSizeResult(
+        t=t_mean,
+        s_mean=s_mean,
+        s_err=s_err,
+        count=total,
+        used=used,
+        t_range=(float(t_min), t_hi),
+        m=m,
+        m_err=m_err,
+        amplitude=float(np.exp(logA)),
+        m_sys=float(m_sys),
+        sensitivity=sens,
+        reliable=reliable,
+        problems=problems,
+        replicates=reps,
+    )
+
+
+def _bin_means(
+    cnt: np.ndarray, ssum: np.ndarray, s2sum: np.ndarray, tsum: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pooled over runs, per duration bin: the count, ``<s>``, ``<t>`` and the error of ``<s>``."""
     total = cnt.sum(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         s_mean = ssum.sum(axis=0) / total
         t_mean = tsum.sum(axis=0) / total
         var = s2sum.sum(axis=0) / total - s_mean**2
         s_err = np.sqrt(np.maximum(var, 0.0) / total)
-    filled = total >= min_count
-    problems: list[Problem] = []
+    return total, s_mean, t_mean, s_err
+
+
+def _fit_range(
+    cnt: np.ndarray,
+    t_mean: np.ndarray,
+    filled: np.ndarray,
+    t_min: float,
+    t_max: float | None,
+    min_count: int,
+    problems: list[Problem],
+) -> tuple[float, np.ndarray]:
+    """The fit's upper duration and its bins; a range shorter than a decade goes to ``problems``.
+
+    Raises
+    ------
+    AnalysisError
+        No bin is filled, or fewer than 3 filled bins lie in the range.
+    """
     if t_max is None:
         t_hi = float(t_mean[filled].max()) if filled.any() else float(t_min)
     else:
@@ -276,66 +338,56 @@ def fit_binned_average_size(
                 f"fit range t in [{t_min:g}, {t_hi:g}] spans less than a decade",
             )
         )
+    return t_hi, used
+
+
+def _fit_weights(s_mean: np.ndarray, s_err: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """Per bin, the inverse variance of ``log <s>`` (bins without spread: the largest used)."""
     rel = np.where(s_err > 0, s_err / s_mean, np.nan)
     w_fit = np.where(np.isfinite(rel) & (rel > 0), 1.0 / np.maximum(rel, 1e-12) ** 2, 0.0)
     if not (w_fit[used] > 0).any():
-        w_fit = used.astype(float)  # no spread within bins (deterministic s(t)): plain OLS
-    else:
-        w_fit = np.where(w_fit > 0, w_fit, np.max(w_fit[used]))
-    x, y = np.log(t_mean[used]), np.log(s_mean[used])
-    m, logA = _wls(x, y, w_fit[used])
+        return used.astype(float)  # no spread within bins (deterministic s(t)): plain OLS
+    return np.where(w_fit > 0, w_fit, np.max(w_fit[used]))
 
-    if weights is None:
-        run_strata = np.zeros(n_runs, np.int64)
-        weights = bootstrap_weights(run_strata, n_boot, np.random.default_rng(seed))
-    elif weights.ndim != 2 or weights.shape[1] != n_runs:
-        raise InputError(f"weights must have shape (B, {n_runs}), got {weights.shape}")
+
+def _bootstrap_slopes(
+    weights: np.ndarray, cnt: np.ndarray, ssum: np.ndarray, tsum: np.ndarray, w_fit: np.ndarray
+) -> np.ndarray:
+    """The slope of each bootstrap replicate over the fit's bins (NaN with fewer than 3)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        cb = weights @ cnt[:, used]
-        sb = (weights @ ssum[:, used]) / cb
-        tb = (weights @ tsum[:, used]) / cb
+        cb = weights @ cnt
+        sb = (weights @ ssum) / cb
+        tb = (weights @ tsum) / cb
     reps = np.full(weights.shape[0], np.nan)
     for k in range(weights.shape[0]):
         ok = (cb[k] > 0) & (sb[k] > 0)
         if ok.sum() >= 3:
-            reps[k] = _wls(np.log(tb[k][ok]), np.log(sb[k][ok]), w_fit[used][ok])[0]
-    good = np.isfinite(reps)
-    m_err = float(np.std(reps[good], ddof=1)) if good.sum() > 1 else float("nan")
-    if not np.isfinite(m_err) or n_runs < 2:
-        problems.append(
-            Problem.of(ProblemCode.NO_BOOTSTRAP_ERROR, "no bootstrap error (fewer than 2 runs)")
-        )
+            reps[k] = _wls(np.log(tb[k][ok]), np.log(sb[k][ok]), w_fit[ok])[0]
+    return reps
+
+
+def _range_refits(
+    t_mean: np.ndarray,
+    s_mean: np.ndarray,
+    w_fit: np.ndarray,
+    filled: np.ndarray,
+    t_min: float,
+    t_hi: float,
+) -> list[dict[str, Any]]:
+    """The slope refitted with the duration range moved both ways (behind ``m_sys``)."""
     sens: list[dict[str, Any]] = []
-    if sensitivity:
-        for change, lo, hi in (
-            ("t_min/2", t_min / 2.0, t_hi),
-            ("t_min*2", t_min * 2.0, t_hi),
-            ("t_max/2", t_min, t_hi / 2.0),
-        ):
-            if lo < 1.0 or hi <= lo:
-                continue
-            alt = filled & (t_mean >= lo) & (t_mean <= hi)
-            if alt.sum() >= 3:
-                m_alt = _wls(np.log(t_mean[alt]), np.log(s_mean[alt]), w_fit[alt])[0]
-                sens.append({"change": change, "t_range": (lo, hi), "m": m_alt})
-    m_sys = max((abs(d["m"] - m) for d in sens), default=float("nan"))
-    reliable = is_reliable(problems)
-    return AverageSizeResult(
-        t=t_mean,
-        s_mean=s_mean,
-        s_err=s_err,
-        count=total,
-        used=used,
-        t_range=(float(t_min), t_hi),
-        m=m,
-        m_err=m_err,
-        amplitude=float(np.exp(logA)),
-        m_sys=float(m_sys),
-        sensitivity=sens,
-        reliable=reliable,
-        problems=problems,
-        replicates=reps,
-    )
+    for change, lo, hi in (
+        ("t_min/2", t_min / 2.0, t_hi),
+        ("t_min*2", t_min * 2.0, t_hi),
+        ("t_max/2", t_min, t_hi / 2.0),
+    ):
+        if lo < 1.0 or hi <= lo:
+            continue
+        alt = filled & (t_mean >= lo) & (t_mean <= hi)
+        if alt.sum() >= 3:
+            m_alt = _wls(np.log(t_mean[alt]), np.log(s_mean[alt]), w_fit[alt])[0]
+            sens.append({"change": change, "t_range": (lo, hi), "m": m_alt})
+    return sens
 
 
 @dataclass
