@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import xarray as xr
 from matplotlib import colormaps
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from cascadesweep.analysis.distributions import ccdf
@@ -22,6 +24,9 @@ from cascadesweep.analysis.nullmodel import null_duration_ccdf, null_size_ccdf
 from cascadesweep.analysis.tracks import TrackAnalysis
 from cascadesweep.catalogue import turning_bin_edges
 from cascadesweep.plots._figure import no_minor_labels
+
+if TYPE_CHECKING:
+    from cascadesweep.analysis.collapse import CollapseResult
 
 __all__ = [
     "plot_distributions",
@@ -106,11 +111,31 @@ def plot_threshold_scan(result: TrackAnalysis) -> Figure:
 
 def plot_distributions(result: TrackAnalysis) -> Figure:
     """Fig. 2: P_c(s), P_c(t) (data, randomised and analytic null), collapses, <s>_t."""
-    thr = result.scan["threshold"].values
-    picks = _pick(thr, 6, result.interval)
     fig = Figure(figsize=(14, 8))
     ax = fig.subplots(2, 3)
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.95, hspace=0.3, wspace=0.28)
+    _draw_ccdfs_and_mean_sizes(ax, result)
+    ax[0, 0].set(xlabel="s", ylabel=r"$P_c(s)$", title="(a) sizes (open: randomised, --: analytic)")
+    ax[0, 1].set(xlabel="t", ylabel=r"$P_c(t)$", title="(b) durations")
+    ax[0, 0].legend(title=r"$\varphi_{th}$", fontsize=7)
+    ax[1, 2].set(xlabel="t", ylabel=r"$\bar s_t$", title=r"(e) $\bar s_t$ (--: $N q t/Q$)")
+    for a, key, title in (
+        (ax[1, 0], "s", "(c) size collapse"),
+        (ax[1, 1], "t", "(d) duration collapse"),
+    ):
+        _draw_collapse(a, result.exponents.get(f"_collapse_{key}"), key, title)
+    ax[1, 0].legend(fontsize=7) if result.exponents.get("_collapse_s") is not None else None
+    ax[0, 2].axis("off")
+    _draw_exponent_table(ax[0, 2], result.exponents)
+    for a in fig.axes:
+        no_minor_labels(a)
+    return fig
+
+
+def _draw_ccdfs_and_mean_sizes(ax: np.ndarray, result: TrackAnalysis) -> None:
+    """Panels a, b and e at six thresholds: data and randomised CCDFs, the analytic null, <s>_t."""
+    thr = result.scan["threshold"].values
+    picks = _pick(thr, 6, result.interval)
     colors = colormaps["viridis"](np.linspace(0, 0.9, max(len(picks), 1)))
     q = result.null_model["q"].values
     Q = result.null_model["Q"].values
@@ -134,59 +159,53 @@ def plot_distributions(result: TrackAnalysis) -> Figure:
             nms = np.array([ns[nt == v].mean() for v in nts])
             ax[1, 2].loglog(nts, nms, "o", ms=3, mfc="none", color=c)
             ax[1, 2].loglog(nts, nts * q[k].sum() / Q[k], "--", color=c, lw=0.8)
-    ax[0, 0].set(xlabel="s", ylabel=r"$P_c(s)$", title="(a) sizes (open: randomised, --: analytic)")
-    ax[0, 1].set(xlabel="t", ylabel=r"$P_c(t)$", title="(b) durations")
-    ax[0, 0].legend(title=r"$\varphi_{th}$", fontsize=7)
-    ax[1, 2].set(xlabel="t", ylabel=r"$\bar s_t$", title=r"(e) $\bar s_t$ (--: $N q t/Q$)")
-    for a, key, title in (
-        (ax[1, 0], "s", "(c) size collapse"),
-        (ax[1, 1], "t", "(d) duration collapse"),
+
+
+def _draw_collapse(a: Axes, res: CollapseResult | None, key: str, title: str) -> None:
+    """Panel c or d: the collapse of ``key`` ("s" or "t") across thresholds, or why none."""
+    a.set_title(title)
+    if res is None:
+        a.text(0.5, 0.5, "no collapse\n(no threshold interval)", ha="center", transform=a.transAxes)
+        return
+    for c, (X, Y), lam in zip(
+        colormaps["viridis"](np.linspace(0, 0.9, len(res.control))),
+        res.rescaled(),
+        res.control,
+        strict=True,
     ):
-        res = result.exponents.get(f"_collapse_{key}")
-        a.set_title(title)
-        if res is None:
-            a.text(
-                0.5, 0.5, "no collapse\n(no threshold interval)", ha="center", transform=a.transAxes
-            )
-            continue
-        for c, (X, Y), lam in zip(
-            colormaps["viridis"](np.linspace(0, 0.9, len(res.control))),
-            res.rescaled(),
-            res.control,
-            strict=True,
-        ):
-            a.loglog(X, Y, "o-", ms=3, color=c, label=f"{lam:.2f}")
-        a.set(
-            xlabel=rf"${key}\,\varphi_{{th}}^{{\sigma_{key}}}$",
-            ylabel=rf"$\varphi_{{th}}^{{\sigma_{key}(1-\tau_{key})}} P_c({key})$",
-        )
-        a.text(
-            0.05,
-            0.05,
-            rf"$\tau_{key}$={res.tau:.2f}, $\sigma_{key}$={res.exponent:.2f}",
-            transform=a.transAxes,
-        )
-    ax[1, 0].legend(fontsize=7) if result.exponents.get("_collapse_s") is not None else None
-    ax[0, 2].axis("off")
-    ex = result.exponents
-    names = {"tau_s": r"$\tau_s$", "sigma_s": r"$\sigma_s$", "tau_t": r"$\tau_t$",
-             "sigma_t": r"$\sigma_t$", "m": "$m$"}  # fmt: skip
+        a.loglog(X, Y, "o-", ms=3, color=c, label=f"{lam:.2f}")
+    a.set(
+        xlabel=rf"${key}\,\varphi_{{th}}^{{\sigma_{key}}}$",
+        ylabel=rf"$\varphi_{{th}}^{{\sigma_{key}(1-\tau_{key})}} P_c({key})$",
+    )
+    a.text(
+        0.05,
+        0.05,
+        rf"$\tau_{key}$={res.tau:.2f}, $\sigma_{key}$={res.exponent:.2f}",
+        transform=a.transAxes,
+    )
+
+
+def _draw_exponent_table(a: Axes, ex: dict[str, Any]) -> None:
+    """The fitted exponents with their bootstrap errors as a small table (or why none)."""
+    names = {
+        "tau_s": r"$\tau_s$",
+        "sigma_s": r"$\sigma_s$",
+        "tau_t": r"$\tau_t$",
+        "sigma_t": r"$\sigma_t$",
+        "m": "$m$",
+    }
     rows = [
         [label, f"{ex[k]:.3f} ± {ex.get(k + '_err', float('nan')):.3f}"]
         for k, label in names.items()
         if isinstance(ex.get(k), float) and np.isfinite(ex[k])
     ]
     if rows:
-        table = ax[0, 2].table(
-            cellText=rows, colLabels=["exponent", "value ± error"], loc="upper center"
-        )
+        table = a.table(cellText=rows, colLabels=["exponent", "value ± error"], loc="upper center")
         table.scale(1, 1.4)
-        ax[0, 2].set_title("exponents (bootstrap errors)")
+        a.set_title("exponents (bootstrap errors)")
     else:
-        ax[0, 2].text(0.5, 0.5, "no exponents (no threshold interval)", ha="center")
-    for a in fig.axes:
-        no_minor_labels(a)
-    return fig
+        a.text(0.5, 0.5, "no exponents (no threshold interval)", ha="center")
 
 
 def plot_leadership(result: TrackAnalysis, thresholds: Sequence[float] | None = None) -> Figure:

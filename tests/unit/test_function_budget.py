@@ -27,9 +27,6 @@ OVER_BUDGET: dict[str, str] = {
         "allocates every array the kernel's named groups hold, in one place beside their "
         "validation; outside the house branch's area"
     ),
-    "plots/tracks.py::plot_distributions": (
-        "one figure's four panels drawn in order (81 lines); outside the house branch's area"
-    ),
 }
 
 
