@@ -124,6 +124,65 @@ class SimulationStateError(InputError):
     """A checkpoint does not belong to these parameters, or is incomplete."""
 
 
+def _kernel_config(params: SimulationParams, nc: int, rebuild_every: int, skin: float) -> Config:
+    """The kernel's scalars of a run: sizes, codes, schedule, physics and the Verlet skin."""
+    amp = params.perturb_amplitude
+    # a warm-up chosen from the state records nothing before its cap (_set_warmup)
+    warmup = params.warmup if params.warmup_auto is None else params.warmup_auto.cap
+    return Config(
+        n=int(params.n_particles),
+        nc=int(nc),
+        variant=_VARIANT_CODES[params.variant],
+        position_update=_POSITION_CODES[params.position_update],
+        perturb_every=int(params.perturb_every),
+        warmup=int(warmup),
+        total=int(warmup + params.steps),
+        sample_every=int(params.sample_every),
+        seed=int(params.seed),
+        rebuild_every=int(rebuild_every),
+        L=float(params.L),
+        R=float(params.R),
+        v0=float(params.v0),
+        eta=float(params.eta),
+        weight=float(params.leader_weight),
+        amplitude=-1.0 if amp is None else float(amp),
+        skin=float(skin),
+    )
+
+
+def _initial_particles(params: SimulationParams, nc: int) -> Particles:
+    """Uniform positions and headings (rng stream 1), ids in order, an empty cell index."""
+    n = params.n_particles
+    L = float(params.L)
+    x = rng.uniforms(params.seed, rng.STREAM_INIT, 0, n) * L
+    y = rng.uniforms(params.seed, rng.STREAM_INIT, 1, n) * L
+    theta = np.pi * (2.0 * rng.uniforms(params.seed, rng.STREAM_INIT, 2, n) - 1.0)
+    s, c = _sincos(theta)
+    return Particles(
+        x=x,
+        y=y,
+        c=c,
+        s=s,
+        ids=np.arange(n, dtype=np.int64),
+        cell_start=np.zeros(nc * nc + 1, np.int64),
+    )
+
+
+def _empty_reductions(params: SimulationParams, thresholds: np.ndarray) -> Reductions:
+    """The per-step reductions' arrays: chord thresholds, histogram, counts, trace, samples."""
+    k = thresholds.shape[0]
+    return Reductions(
+        thr_chord2=(2.0 * _sin(thresholds / 2.0)) ** 2,
+        edge_chord2=(2.0 * _sin(turning_bin_edges(N_TURNING_BINS) / 2.0)) ** 2,
+        hist=np.zeros(N_TURNING_BINS, np.int64),
+        counts=np.zeros(k, np.int64),
+        prev_counts=np.zeros(k, np.int64),
+        trace=np.zeros((k, min(params.trace_frames, params.steps)), np.int64),
+        samples=np.zeros(_SAMPLE_BLOCK, np.float64),
+        neighbours=np.zeros(_SAMPLE_BLOCK, np.float64),
+    )
+
+
 class Simulation:
     """One run of the model, advanced in chunks, checkpointable.
 
@@ -160,45 +219,8 @@ class Simulation:
         thresholds = np.asarray(params.threshold_values, dtype=np.float64)
         self.thresholds = thresholds
         k = thresholds.shape[0]
-        amp = params.perturb_amplitude
-        self.config = Config(
-            n=int(n),
-            nc=int(self._nc),
-            variant=_VARIANT_CODES[params.variant],
-            position_update=_POSITION_CODES[params.position_update],
-            perturb_every=int(params.perturb_every),
-            # a warm-up chosen from the state records nothing before its cap (_set_warmup)
-            warmup=int(params.warmup if params.warmup_auto is None else params.warmup_auto.cap),
-            total=int(
-                (params.warmup if params.warmup_auto is None else params.warmup_auto.cap)
-                + params.steps
-            ),
-            sample_every=int(params.sample_every),
-            seed=int(params.seed),
-            rebuild_every=int(self._rebuild_every),
-            L=float(params.L),
-            R=float(params.R),
-            v0=float(params.v0),
-            eta=float(params.eta),
-            weight=float(params.leader_weight),
-            amplitude=-1.0 if amp is None else float(amp),
-            skin=float(self._skin),
-        )
-
-        # initial condition: uniform positions and headings (rng stream 1)
-        L = float(params.L)
-        x = rng.uniforms(params.seed, rng.STREAM_INIT, 0, n) * L
-        y = rng.uniforms(params.seed, rng.STREAM_INIT, 1, n) * L
-        theta = np.pi * (2.0 * rng.uniforms(params.seed, rng.STREAM_INIT, 2, n) - 1.0)
-        s, c = _sincos(theta)
-        self.particles = Particles(
-            x=x,
-            y=y,
-            c=c,
-            s=s,
-            ids=np.arange(n, dtype=np.int64),
-            cell_start=np.zeros(self._nc * self._nc + 1, np.int64),
-        )
+        self.config = _kernel_config(params, self._nc, self._rebuild_every, self._skin)
+        self.particles = _initial_particles(params, self._nc)
         self.counters = Counters(
             step=np.zeros(1, np.int64),
             leader_slot=np.full(1, -1, np.int64),
@@ -207,16 +229,7 @@ class Simulation:
             n_samples=np.zeros(1, np.int64),
             pol_sum=np.zeros(1, np.float64),
         )
-        self.reductions = Reductions(
-            thr_chord2=(2.0 * _sin(thresholds / 2.0)) ** 2,
-            edge_chord2=(2.0 * _sin(turning_bin_edges(N_TURNING_BINS) / 2.0)) ** 2,
-            hist=np.zeros(N_TURNING_BINS, np.int64),
-            counts=np.zeros(k, np.int64),
-            prev_counts=np.zeros(k, np.int64),
-            trace=np.zeros((k, min(params.trace_frames, params.steps)), np.int64),
-            samples=np.zeros(_SAMPLE_BLOCK, np.float64),
-            neighbours=np.zeros(_SAMPLE_BLOCK, np.float64),
-        )
+        self.reductions = _empty_reductions(params, thresholds)
         self.detector = Detector(
             state=np.zeros((k, STATE_COLUMNS), np.int64),
             records=np.zeros((k, _RECORD_BLOCK, RECORD_COLUMNS), np.int64),

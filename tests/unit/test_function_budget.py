@@ -23,10 +23,6 @@ OVER_BUDGET: dict[str, str] = {
         "the kernel's main loop, one Numba-compiled pass per step: a call per stage would "
         "cost the hot path and hide where the time goes (the module docstring says where)"
     ),
-    "model.py::Simulation.__init__": (
-        "allocates every array the kernel's named groups hold, in one place beside their "
-        "validation; outside the house branch's area"
-    ),
 }
 
 
