@@ -11,7 +11,14 @@ from typing import Any
 
 import typer
 
-__all__ = ["Command", "Group", "print_version", "show_usage_error", "window_value"]
+__all__ = [
+    "Command",
+    "Group",
+    "check_bootstraps",
+    "print_version",
+    "show_usage_error",
+    "window_value",
+]
 
 
 class Command(typer.core.TyperCommand):
@@ -65,6 +72,16 @@ def window_value(window: str | None) -> int | str | None:
     if value < 1:
         raise InputError(f"--window: {value} frames must be at least 1")
     return value
+
+
+def check_bootstraps(n_boot: int, collapse_boot: int) -> None:
+    """``--n-boot`` and ``--collapse-boot``: at least 2 and at least 0, else a clear error."""
+    from cascadesweep.errors import InputError
+
+    if n_boot < 2 or collapse_boot < 0:
+        raise InputError(
+            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
+        )
 
 
 def show_usage_error(exc: typer.TyperException) -> int:

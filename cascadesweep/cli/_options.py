@@ -66,3 +66,8 @@ MERGE_GAP = typer.Option(
     help="Bursts separated by at most this many quiet frames form one avalanche (default: "
     "the sweep file's analysis.merge_gap, 0).",
 )
+
+
+N_BOOT = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments.")
+COLLAPSE_BOOT = typer.Option(50, "--collapse-boot", help="Bootstrap replicates of each collapse.")
+BOOT_SEED = typer.Option(0, "--seed", help="Seed of the bootstraps.")

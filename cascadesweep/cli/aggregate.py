@@ -4,40 +4,29 @@ from __future__ import annotations
 
 import typer
 
+from cascadesweep.cli import _options as opt
 from cascadesweep.cli._app import app
-from cascadesweep.cli._base import Command, window_value
-from cascadesweep.cli._options import (
-    MERGE_GAP,
-    MIN_ACTIVE,
-    SCALE,
-    SCHEDULER,
-    SELECTION,
-    SETS,
-    WINDOW,
-    WORKERS,
-)
+from cascadesweep.cli._base import Command, check_bootstraps, window_value
 from cascadesweep.messages import note
 from cascadesweep.params import Selection
 
 
 @app.command("aggregate", cls=Command)
 def scaling_aggregate(
-    file: str = typer.Argument(..., help="Sweep file (YAML)."),
-    scale: str | None = SCALE,
-    sets: list[str] = SETS,
-    n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
-    collapse_boot: int = typer.Option(
-        50, "--collapse-boot", help="Bootstrap replicates of each collapse."
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the bootstraps."),
-    tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
+    file: str = opt.SWEEP_FILE,
+    scale: str | None = opt.SCALE,
+    sets: list[str] = opt.SETS,
+    n_boot: int = opt.N_BOOT,
+    collapse_boot: int = opt.COLLAPSE_BOOT,
+    seed: int = opt.BOOT_SEED,
+    tracking_uri: str | None = opt.TRACKING_URI,
     no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
-    selection: Selection | None = SELECTION,
-    window: str | None = WINDOW,
-    min_active: int | None = MIN_ACTIVE,
-    merge_gap: int | None = MERGE_GAP,
-    scheduler: str | None = SCHEDULER,
-    workers: int | None = WORKERS,
+    selection: Selection | None = opt.SELECTION,
+    window: str | None = opt.WINDOW,
+    min_active: int | None = opt.MIN_ACTIVE,
+    merge_gap: int | None = opt.MERGE_GAP,
+    scheduler: str | None = opt.SCHEDULER,
+    workers: int | None = opt.WORKERS,
     catalogue: bool = typer.Option(
         False, "--catalogue", help="Load every avalanche here (not per-run statistics)."
     ),
@@ -50,14 +39,10 @@ def scaling_aggregate(
     Per-run statistics are computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.
     """
-    from cascadesweep.errors import InputError
     from cascadesweep.jobs.aggregate import run_aggregate
     from cascadesweep.sweep.config import load_sweep
 
-    if n_boot < 2 or collapse_boot < 0:
-        raise InputError(
-            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
-        )
+    check_bootstraps(n_boot, collapse_boot)
     cfg = load_sweep(file, scale, sets=sets).with_overrides(
         tracking_uri=tracking_uri,
         track=False if no_track else None,
