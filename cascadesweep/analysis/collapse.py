@@ -62,8 +62,7 @@ from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
     is_reliable,
-    join_codes,
-    join_messages,
+    problem_columns,
 )
 from cascadesweep.choices import Convention, parse_choice
 from cascadesweep.errors import AnalysisError, InputError
@@ -174,8 +173,7 @@ class CollapseResult:
             f"{prefix}quality": self.quality,
             f"{prefix}good": self.good,
             f"{prefix}reliable": self.reliable,
-            f"{prefix}problems": join_messages(self.problems),
-            f"{prefix}problem_codes": join_codes(self.problems),
+            **problem_columns(self.problems, prefix),
         }
 
 

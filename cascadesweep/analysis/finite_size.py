@@ -54,8 +54,8 @@ from cascadesweep.analysis.moments import MomentScalingResult
 from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
-    join_codes,
     join_messages,
+    problem_columns,
 )
 from cascadesweep.analysis.run_stats import (
     RunAnswer,
@@ -212,8 +212,7 @@ class CellAnalysis:
             out.update(self.collapse_size.summary("collapse_s_"))
         if self.collapse_duration is not None:
             out.update(self.collapse_duration.summary("collapse_t_"))
-        out["problems"] = join_messages(self.problems)
-        out["problem_codes"] = join_codes(self.problems)
+        out.update(problem_columns(self.problems))
         return out
 
 

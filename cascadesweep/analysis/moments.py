@@ -52,8 +52,7 @@ from cascadesweep.analysis.problems import (
     Problem,
     ProblemCode,
     is_reliable,
-    join_codes,
-    join_messages,
+    problem_columns,
 )
 from cascadesweep.choices import Quantity, parse_choice
 from cascadesweep.errors import AnalysisError, InputError
@@ -182,8 +181,7 @@ class MomentScalingResult:
             f"{self.quantity}_sigma_curved": self.sigma_curved,
             f"{self.quantity}_scale_free": self.scale_free,
             f"{self.quantity}_reliable": self.reliable,
-            f"{self.quantity}_problems": join_messages(self.problems),
-            f"{self.quantity}_problem_codes": join_codes(self.problems),
+            **problem_columns(self.problems, f"{self.quantity}_"),
         }
 
     def sigma_table(self) -> dict[str, np.ndarray]:

@@ -5,7 +5,8 @@ found as :class:`Problem` objects; whether a result is *reliable*, the status
 of a sweep cell and the verdicts of reports are computed from their codes and
 severities (:func:`is_reliable`), never by reading the messages. The message
 is for people: it names the numbers behind the problem. Tables and JSON
-files write both (:func:`join_messages`, :func:`join_codes`).
+files write both (:func:`join_messages`, :func:`join_codes`; :func:`problem_columns`
+names the pair).
 
 Severity
 --------
@@ -30,6 +31,7 @@ __all__ = [
     "is_reliable",
     "join_codes",
     "join_messages",
+    "problem_columns",
     "unreliable_reasons",
 ]
 
@@ -162,3 +164,10 @@ def join_messages(problems: Iterable[Problem]) -> str:
 def join_codes(problems: Iterable[Problem]) -> str:
     """The problems' codes (``source:code`` when attributed), ``"; "``-separated."""
     return "; ".join(f"{p.source}:{p.code}" if p.source else str(p.code) for p in problems)
+
+
+def problem_columns(problems: Iterable[Problem], prefix: str = "") -> dict[str, str]:
+    """A result's two columns of problems: ``{prefix}problems`` (messages) and
+    ``{prefix}problem_codes`` (codes), as in tables, JSON files and MLflow."""
+    found = list(problems)
+    return {f"{prefix}problems": join_messages(found), f"{prefix}problem_codes": join_codes(found)}

@@ -38,7 +38,7 @@ import numpy as np
 import xarray as xr
 
 from cascadesweep.analysis.leadership import avalanche_membership
-from cascadesweep.analysis.problems import ProblemCode, join_codes, join_messages
+from cascadesweep.analysis.problems import ProblemCode, problem_columns
 from cascadesweep.analysis.trajectories import (
     PreprocessReport,
     TrajectoryWarning,
@@ -487,8 +487,7 @@ def fit_track_exponents(
                     f"sigma_{key}_err": res.exponent_err,
                     f"collapse_{key}_quality": res.quality,
                     f"collapse_{key}_reliable": bool(res.reliable),
-                    f"collapse_{key}_problems": join_messages(res.problems),
-                    f"collapse_{key}_problem_codes": join_codes(res.problems),
+                    **problem_columns(res.problems, f"collapse_{key}_"),
                 }
             )
             out[f"_collapse_{key}"] = res
@@ -534,7 +533,6 @@ def _fit_mean_size(
         "m": res.m,
         "m_err": res.m_err,
         "m_reliable": bool(res.reliable),
-        "m_problems": join_messages(res.problems),
-        "m_problem_codes": join_codes(res.problems),
+        **problem_columns(res.problems, "m_"),
         "_average_size": res,
     }

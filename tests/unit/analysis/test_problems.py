@@ -14,6 +14,7 @@ from cascadesweep.analysis.problems import (
     is_reliable,
     join_codes,
     join_messages,
+    problem_columns,
 )
 
 
@@ -42,3 +43,15 @@ def test_reliability_and_joins_read_codes_not_messages():
     )
     assert join_codes([warn, bad]) == "short_fit_range; <s>(t):no_bootstrap_error"
     assert join_codes([]) == join_messages([]) == ""
+
+
+def test_problem_columns_name_both_joins_and_read_a_generator_once():
+    warn = Problem.of(ProblemCode.SHORT_FIT_RANGE, "fit range short")
+    bad = Problem.of(ProblemCode.NO_BOOTSTRAP_ERROR, "no error", source="<s>(t)")
+    cols = problem_columns((p for p in (warn, bad)), "m_")
+    assert cols == {
+        "m_problems": join_messages([warn, bad]),
+        "m_problem_codes": join_codes([warn, bad]),
+    }
+    assert list(cols) == ["m_problems", "m_problem_codes"]  # the order the tables write
+    assert problem_columns([]) == {"problems": "", "problem_codes": ""}
