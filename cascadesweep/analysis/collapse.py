@@ -462,19 +462,11 @@ def collapse_ccdfs(
     convention
         ``"size"`` (``s_c = L**D``, Eq. 6), ``"threshold"`` (``s_c = phi**-sigma``,
         Eq. 4) or ``"generic"`` (``s_c = lambda**c``); see the module docstring.
-    start
-        ``(tau, exponent)`` to add to the multistart (in the convention's sign).
-    tau_bounds
-        Range searched for ``tau``.
     n_points, min_tail, x_min
         Each ccdf is evaluated at ``n_points`` log-spaced points from
         ``max(min, x_min)`` to the last value with ``min_tail`` samples above.
-    spline_order, n_interp
-        The paper's objective: spline order and number of interpolation points.
-    n_boot, seed
-        Bootstrap replicates (0: no errors) and their seed.
-    min_overlap
-        Fewest decades of common ``X`` range for a trusted collapse.
+    start, tau_bounds, spline_order, n_interp, n_boot, seed, min_overlap
+        The fit's options, as in :class:`CollapseFit` (which holds them).
 
     Returns
     -------
