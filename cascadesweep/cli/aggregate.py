@@ -4,29 +4,42 @@ from __future__ import annotations
 
 import typer
 
-from cascadesweep.cli import _options as opt
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, check_bootstraps, window_value
+from cascadesweep.cli._options import (
+    BOOT_SEED,
+    COLLAPSE_BOOT,
+    MERGE_GAP,
+    MIN_ACTIVE,
+    N_BOOT,
+    SCALE,
+    SCHEDULER,
+    SELECTION,
+    SETS,
+    SWEEP_FILE,
+    WINDOW,
+    WORKERS,
+)
 from cascadesweep.messages import note
 from cascadesweep.params import Selection
 
 
 @app.command("aggregate", cls=Command)
 def scaling_aggregate(
-    file: str = opt.SWEEP_FILE,
-    scale: str | None = opt.SCALE,
-    sets: list[str] = opt.SETS,
-    n_boot: int = opt.N_BOOT,
-    collapse_boot: int = opt.COLLAPSE_BOOT,
-    seed: int = opt.BOOT_SEED,
-    tracking_uri: str | None = opt.TRACKING_URI,
+    file: str = SWEEP_FILE,
+    scale: str | None = SCALE,
+    sets: list[str] = SETS,
+    n_boot: int = N_BOOT,
+    collapse_boot: int = COLLAPSE_BOOT,
+    seed: int = BOOT_SEED,
+    tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
     no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
-    selection: Selection | None = opt.SELECTION,
-    window: str | None = opt.WINDOW,
-    min_active: int | None = opt.MIN_ACTIVE,
-    merge_gap: int | None = opt.MERGE_GAP,
-    scheduler: str | None = opt.SCHEDULER,
-    workers: int | None = opt.WORKERS,
+    selection: Selection | None = SELECTION,
+    window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
+    scheduler: str | None = SCHEDULER,
+    workers: int | None = WORKERS,
     catalogue: bool = typer.Option(
         False, "--catalogue", help="Load every avalanche here (not per-run statistics)."
     ),

@@ -4,34 +4,47 @@ from __future__ import annotations
 
 import typer
 
-from cascadesweep.cli import _options as opt
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, check_bootstraps, window_value
+from cascadesweep.cli._options import (
+    BOOT_SEED,
+    COLLAPSE_BOOT,
+    MERGE_GAP,
+    MIN_ACTIVE,
+    N_BOOT,
+    OVERWRITE,
+    SCALE,
+    SCHEDULER,
+    SETS,
+    SWEEP_FILE,
+    WINDOW,
+    WORKERS,
+)
 from cascadesweep.messages import note
 from cascadesweep.params import Selection
 
 
 @app.command("report", cls=Command)
 def paper_report(
-    file: str = opt.SWEEP_FILE,
-    scale: str | None = opt.SCALE,
-    sets: list[str] = opt.SETS,
+    file: str = SWEEP_FILE,
+    scale: str | None = SCALE,
+    sets: list[str] = SETS,
     out: str = typer.Option(..., "--out", help="Folder for the figures and summary.md."),
-    n_boot: int = opt.N_BOOT,
-    collapse_boot: int = opt.COLLAPSE_BOOT,
-    seed: int = opt.BOOT_SEED,
+    n_boot: int = N_BOOT,
+    collapse_boot: int = COLLAPSE_BOOT,
+    seed: int = BOOT_SEED,
     selection: list[Selection] = typer.Option(
         [],
         "--selection",
         help="Avalanche selections side by side (repeatable; default: the sweep file's).",
         case_sensitive=False,
     ),
-    window: str | None = opt.WINDOW,
-    min_active: int | None = opt.MIN_ACTIVE,
-    merge_gap: int | None = opt.MERGE_GAP,
-    overwrite: bool = opt.OVERWRITE,
-    scheduler: str | None = opt.SCHEDULER,
-    workers: int | None = opt.WORKERS,
+    window: str | None = WINDOW,
+    min_active: int | None = MIN_ACTIVE,
+    merge_gap: int | None = MERGE_GAP,
+    overwrite: bool = OVERWRITE,
+    scheduler: str | None = SCHEDULER,
+    workers: int | None = WORKERS,
 ) -> None:
     """Every figure of a sweep (PNG + PDF, paper panel labels) and a Markdown summary.
 

@@ -47,6 +47,19 @@ LAYER_OF_TOP = {
     "cli": "cli",
     "__main__": "cli",
 }
+_BELOW_JOBS = (
+    "core",
+    "kernels",
+    "model",
+    "io",
+    "recording",
+    "analysis",
+    "storage",
+    "summary",
+    "tracking",
+    "sweep",
+    "plots",
+)
 MAY_IMPORT = {
     "core": {"core"},
     "kernels": {"core", "kernels"},
@@ -72,35 +85,9 @@ MAY_IMPORT = {
         "sweep",
     },
     "plots": {"core", "kernels", "model", "io", "analysis", "plots"},
-    "jobs": {
-        "core",
-        "kernels",
-        "model",
-        "io",
-        "recording",
-        "analysis",
-        "storage",
-        "summary",
-        "tracking",
-        "sweep",
-        "plots",
-        "jobs",
-    },
-    "cli": {
-        "core",
-        "kernels",
-        "model",
-        "io",
-        "recording",
-        "analysis",
-        "storage",
-        "summary",
-        "tracking",
-        "sweep",
-        "plots",
-        "jobs",
-        "cli",
-    },
+    # the jobs and the CLI above them may import every layer below
+    "jobs": {*_BELOW_JOBS, "jobs"},
+    "cli": {*_BELOW_JOBS, "jobs", "cli"},
 }
 
 
@@ -186,39 +173,41 @@ def test_imports_run_downhill():
     assert not upward, "imports against the layers:\n" + "\n".join(upward)
 
 
-def test_analysis_imports_no_store_no_jobs_no_plots_no_cli():
-    found = [
+def _imports_from(package: str, modules: tuple[str, ...], libraries: tuple[str, ...]) -> list[str]:
+    """``path:line: name`` of every import in ``package`` of one of ``modules`` (a prefix of
+    the name) or of one of the third-party ``libraries`` (the name's top level)."""
+    return [
         f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
         for mod, path in MODULES.items()
-        if mod.startswith("cascadesweep.analysis")
+        if mod.startswith(package)
         for name, line in imports(path)
-        if name.startswith(
-            ("cascadesweep.sweep", "cascadesweep.jobs", "cascadesweep.plots", "cascadesweep.cli")
-        )
-        or name.split(".")[0] in ("mlflow", "zarr", "matplotlib", "dask", "distributed")
+        if name.startswith(modules) or name.split(".")[0] in libraries
     ]
+
+
+def test_analysis_imports_no_store_no_jobs_no_plots_no_cli():
+    found = _imports_from(
+        "cascadesweep.analysis",
+        ("cascadesweep.sweep", "cascadesweep.jobs", "cascadesweep.plots", "cascadesweep.cli"),
+        ("mlflow", "zarr", "matplotlib", "dask", "distributed"),
+    )
     assert not found, "analysis must stay pure:\n" + "\n".join(found)
 
 
 def test_storage_imports_no_analysis_no_sweep_no_jobs_no_cli():
     """The store writes and checks bytes; what a run's summary says is computed above it."""
-    found = [
-        f"{path.relative_to(PACKAGE.parent)}:{line}: {name}"
-        for mod, path in MODULES.items()
-        if mod.startswith("cascadesweep.storage")
-        for name, line in imports(path)
-        if name.startswith(
-            (
-                "cascadesweep.analysis",
-                "cascadesweep.summary",
-                "cascadesweep.sweep",
-                "cascadesweep.jobs",
-                "cascadesweep.plots",
-                "cascadesweep.cli",
-            )
-        )
-        or name.split(".")[0] in ("mlflow", "matplotlib", "dask", "distributed")
-    ]
+    found = _imports_from(
+        "cascadesweep.storage",
+        (
+            "cascadesweep.analysis",
+            "cascadesweep.summary",
+            "cascadesweep.sweep",
+            "cascadesweep.jobs",
+            "cascadesweep.plots",
+            "cascadesweep.cli",
+        ),
+        ("mlflow", "matplotlib", "dask", "distributed"),
+    )
     assert not found, "storage must stay below analysis and the services:\n" + "\n".join(found)
 
 
