@@ -33,6 +33,12 @@ def sim_case(
     return Case(id, build, field, value)
 
 
+def bad_value(id: str, option: str, value: str) -> Case:
+    """One option given a bad value: refused naming the option's field and the value."""
+    field = option.removeprefix("--").replace("-", "_")
+    return sim_case(id, option, value, field=field, value=value)
+
+
 def _taken_file(tmp: Path) -> str:
     (tmp / "taken").write_text("x")
     return str(tmp / "taken")
@@ -56,32 +62,30 @@ def _readonly(tmp: Path) -> str:
 
 
 SIMULATE_CASES: list[Case] = [
-    sim_case("L too small", "--L", "1", field="L", value="1"),
-    sim_case("L negative", "--L", "-8", field="L", value="-8"),
+    bad_value("L too small", "--L", "1"),
+    bad_value("L negative", "--L", "-8"),
     sim_case("L not a number", "--L", "eight", field="--L", value="eight"),
     sim_case("L fractional", "--L", "8.5", field="--L", value="8.5"),
-    sim_case("eta above 1", "--eta", "1.5", field="eta", value="1.5"),
-    sim_case("eta negative", "--eta", "-0.1", field="eta", value="-0.1"),
-    sim_case("eta NaN", "--eta", "nan", field="eta", value="nan"),
-    sim_case("zero density", "--rho", "0", field="rho", value="0"),
-    sim_case("negative radius", "--R", "-1", field="R", value="-1"),
-    sim_case("zero speed", "--v0", "0", field="v0", value="0"),
-    sim_case("infinite speed", "--v0", "inf", field="v0", value="inf"),
-    sim_case("unknown variant", "--variant", "nosuch", field="variant", value="nosuch"),
-    sim_case("zero leader weight", "--leader-weight", "0", field="leader_weight", value="0"),
-    sim_case("zero perturb-every", "--perturb-every", "0", field="perturb_every", value="0"),
-    sim_case("amplitude above pi", "--perturb-amplitude", "4", field="perturb_amplitude",
-             value="4"),
-    sim_case("zero steps", "--steps", "0", field="steps", value="0"),
-    sim_case("negative warmup", "--warmup", "-1", field="warmup", value="-1"),
-    sim_case("negative threshold", "--threshold", "-1", field="threshold", value="-1"),
-    sim_case("threshold beyond pi", "--threshold", "4", field="threshold", value="4"),
-    sim_case("zero threshold factor", "--threshold-factor", "0", field="threshold_factor",
-             value="0"),
-    sim_case("negative seed", "--seed", "-1", field="seed", value="-1"),
-    sim_case("zero sample-every", "--sample-every", "0", field="sample_every", value="0"),
-    sim_case("negative trace-frames", "--trace-frames", "-1", field="trace_frames", value="-1"),
-    sim_case("zero chunk-steps", "--chunk-steps", "0", field="chunk_steps", value="0"),
+    bad_value("eta above 1", "--eta", "1.5"),
+    bad_value("eta negative", "--eta", "-0.1"),
+    bad_value("eta NaN", "--eta", "nan"),
+    bad_value("zero density", "--rho", "0"),
+    bad_value("negative radius", "--R", "-1"),
+    bad_value("zero speed", "--v0", "0"),
+    bad_value("infinite speed", "--v0", "inf"),
+    bad_value("unknown variant", "--variant", "nosuch"),
+    bad_value("zero leader weight", "--leader-weight", "0"),
+    bad_value("zero perturb-every", "--perturb-every", "0"),
+    bad_value("amplitude above pi", "--perturb-amplitude", "4"),
+    bad_value("zero steps", "--steps", "0"),
+    bad_value("negative warmup", "--warmup", "-1"),
+    bad_value("negative threshold", "--threshold", "-1"),
+    bad_value("threshold beyond pi", "--threshold", "4"),
+    bad_value("zero threshold factor", "--threshold-factor", "0"),
+    bad_value("negative seed", "--seed", "-1"),
+    bad_value("zero sample-every", "--sample-every", "0"),
+    bad_value("negative trace-frames", "--trace-frames", "-1"),
+    bad_value("zero chunk-steps", "--chunk-steps", "0"),
     sim_case("--out is a file", field="--out", value="taken", out=_taken_file),
     sim_case("--out exists", field="--out", value="run.zarr", out=_taken_dir),
     sim_case("--out under a file", field="--out", value="taken", out=_under_file),
