@@ -5,14 +5,18 @@ from __future__ import annotations
 import typer
 
 from cascadesweep.cli._app import app
-from cascadesweep.cli._base import Command, window_value
+from cascadesweep.cli._base import Command, check_bootstraps, window_value
 from cascadesweep.cli._options import (
+    BOOT_SEED,
+    COLLAPSE_BOOT,
     MERGE_GAP,
     MIN_ACTIVE,
+    N_BOOT,
     SCALE,
     SCHEDULER,
     SELECTION,
     SETS,
+    SWEEP_FILE,
     WINDOW,
     WORKERS,
 )
@@ -22,14 +26,12 @@ from cascadesweep.params import Selection
 
 @app.command("aggregate", cls=Command)
 def scaling_aggregate(
-    file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    file: str = SWEEP_FILE,
     scale: str | None = SCALE,
     sets: list[str] = SETS,
-    n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
-    collapse_boot: int = typer.Option(
-        50, "--collapse-boot", help="Bootstrap replicates of each collapse."
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the bootstraps."),
+    n_boot: int = N_BOOT,
+    collapse_boot: int = COLLAPSE_BOOT,
+    seed: int = BOOT_SEED,
     tracking_uri: str | None = typer.Option(None, "--tracking-uri", help="MLflow tracking URI."),
     no_track: bool = typer.Option(False, "--no-track", help="Do not write to MLflow."),
     selection: Selection | None = SELECTION,
@@ -50,14 +52,10 @@ def scaling_aggregate(
     Per-run statistics are computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.
     """
-    from cascadesweep.errors import InputError
     from cascadesweep.jobs.aggregate import run_aggregate
     from cascadesweep.sweep.config import load_sweep
 
-    if n_boot < 2 or collapse_boot < 0:
-        raise InputError(
-            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
-        )
+    check_bootstraps(n_boot, collapse_boot)
     cfg = load_sweep(file, scale, sets=sets).with_overrides(
         tracking_uri=tracking_uri,
         track=False if no_track else None,

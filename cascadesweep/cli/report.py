@@ -5,14 +5,18 @@ from __future__ import annotations
 import typer
 
 from cascadesweep.cli._app import app
-from cascadesweep.cli._base import Command, window_value
+from cascadesweep.cli._base import Command, check_bootstraps, window_value
 from cascadesweep.cli._options import (
+    BOOT_SEED,
+    COLLAPSE_BOOT,
     MERGE_GAP,
     MIN_ACTIVE,
+    N_BOOT,
     OVERWRITE,
     SCALE,
     SCHEDULER,
     SETS,
+    SWEEP_FILE,
     WINDOW,
     WORKERS,
 )
@@ -22,15 +26,13 @@ from cascadesweep.params import Selection
 
 @app.command("report", cls=Command)
 def paper_report(
-    file: str = typer.Argument(..., help="Sweep file (YAML)."),
+    file: str = SWEEP_FILE,
     scale: str | None = SCALE,
     sets: list[str] = SETS,
     out: str = typer.Option(..., "--out", help="Folder for the figures and summary.md."),
-    n_boot: int = typer.Option(200, "--n-boot", help="Bootstrap replicates of the moments."),
-    collapse_boot: int = typer.Option(
-        50, "--collapse-boot", help="Bootstrap replicates of each collapse."
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the bootstraps."),
+    n_boot: int = N_BOOT,
+    collapse_boot: int = COLLAPSE_BOOT,
+    seed: int = BOOT_SEED,
     selection: list[Selection] = typer.Option(
         [],
         "--selection",
@@ -50,15 +52,11 @@ def paper_report(
     `aggregate` caches them: computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.
     """
-    from cascadesweep.errors import InputError
     from cascadesweep.jobs.report import build_report
     from cascadesweep.preflight import check_output_location
     from cascadesweep.sweep.config import load_sweep
 
-    if n_boot < 2 or collapse_boot < 0:
-        raise InputError(
-            f"need --n-boot >= 2 and --collapse-boot >= 0, got {n_boot}, {collapse_boot}"
-        )
+    check_bootstraps(n_boot, collapse_boot)
     check_output_location(out, "--out", exists_ok=overwrite, allow_url=False)
     cfg = load_sweep(file, scale, sets=sets).with_overrides(
         window=window_value(window),
