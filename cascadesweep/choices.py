@@ -3,8 +3,8 @@
 Each option set is a :class:`~enum.StrEnum`; a string from a user becomes one
 at the boundary (config, CLI, public function: :func:`parse_choice`) and
 travels further as the enum. The model's choices
-(:class:`cascadesweep.params.Variant`, :class:`cascadesweep.params.Selection`)
-live beside the model's parameters.
+(:class:`cascadesweep.params.Variant`, :class:`cascadesweep.params.PositionUpdate`)
+live beside the model's parameters; every analysis option lives here.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import TypeVar
 
 from cascadesweep.errors import InputError
 
-__all__ = ["Convention", "NullForm", "Quantity", "TrackFormat", "parse_choice"]
+__all__ = ["Convention", "NullForm", "Quantity", "Selection", "TrackFormat", "parse_choice"]
 
 
 E = TypeVar("E", bound=StrEnum)
@@ -62,3 +62,16 @@ class NullForm(StrEnum):
 
     EXACT = "exact"  # the exact Poisson-binomial null of each avalanche
     PAPER = "paper"  # the paper's approximation, exact as Q -> 1
+
+
+class Selection(StrEnum):
+    """Which avalanches an analysis counts (:mod:`cascadesweep.analysis.selection`).
+
+    Importable without the analysis (numpy-free), so that sweep files and the
+    command line can name it.
+    """
+
+    ALL = "all"
+    INDUCED = "induced"
+    FIRST = "first"
+    RESPONSE = "response"  # the whole response to one perturbation (inside its window) as one event

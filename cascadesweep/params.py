@@ -61,19 +61,6 @@ class PositionUpdate(StrEnum):
     NEW = "new"
 
 
-class Selection(StrEnum):
-    """Which avalanches an analysis counts (:mod:`cascadesweep.analysis.selection`).
-
-    Defined here, beside the model's choices, so that sweep files and the
-    command line can name it without importing the analysis.
-    """
-
-    ALL = "all"
-    INDUCED = "induced"
-    FIRST = "first"
-    RESPONSE = "response"  # the whole response to one perturbation (inside its window) as one event
-
-
 class WarmupAuto(BaseModel):
     """A warm-up chosen from the run's own state (``warmup: auto`` in sweep files).
 

@@ -44,9 +44,8 @@ from cascadesweep.analysis.scaling import (
     fit_binned_average_size,
 )
 from cascadesweep.analysis.selection import COVERAGE, SelectionError, choose_window
-from cascadesweep.choices import Quantity
+from cascadesweep.choices import Quantity, Selection
 from cascadesweep.errors import AnalysisError
-from cascadesweep.params import Selection
 
 __all__ = [
     "NoSummaryHistograms",

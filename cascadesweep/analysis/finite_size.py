@@ -77,9 +77,8 @@ from cascadesweep.analysis.verdicts import (
     cell_verdict,
     fit_statuses,
 )
-from cascadesweep.choices import Quantity
+from cascadesweep.choices import Quantity, Selection
 from cascadesweep.errors import CascadesweepError, InputError
-from cascadesweep.params import Selection
 
 __all__ = [
     "STATUS_FITS",

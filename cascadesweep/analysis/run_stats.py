@@ -38,8 +38,8 @@ from cascadesweep.analysis.definitions import AvalancheDefinition, redefine_aval
 from cascadesweep.analysis.distributions import as_samples, run_sums
 from cascadesweep.analysis.moments import DEFAULT_Q
 from cascadesweep.analysis.selection import select
+from cascadesweep.choices import Selection
 from cascadesweep.errors import InputError
-from cascadesweep.params import Selection
 
 __all__ = [
     "HIST_POINTS",
@@ -256,7 +256,7 @@ def compute_run_stats(
     rules
         The rule labels to reduce (absent rules give empty statistics).
     selection
-        :class:`~cascadesweep.params.Selection`: ``all``, ``induced``, ``first``
+        :class:`~cascadesweep.choices.Selection`: ``all``, ``induced``, ``first``
         or ``response`` (:func:`cascadesweep.analysis.selection.select`).
     windows
         Per rule, the window W in frames (chosen for the rule's cell across runs);

@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from cascadesweep.choices import Selection
 from cascadesweep.errors import InputError
-from cascadesweep.params import Selection
 
 __all__ = [
     "CELL_COORDS",

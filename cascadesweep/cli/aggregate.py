@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import typer
 
+from cascadesweep.choices import Selection
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, check_bootstraps, window_value
 from cascadesweep.cli._options import (
@@ -21,7 +22,6 @@ from cascadesweep.cli._options import (
     WORKERS,
 )
 from cascadesweep.messages import note
-from cascadesweep.params import Selection
 
 
 @app.command("aggregate", cls=Command)

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from cascadesweep.choices import Selection
 from cascadesweep.cli._app import app
 from cascadesweep.cli._base import Command, window_value
 from cascadesweep.cli._options import (
@@ -24,7 +25,6 @@ from cascadesweep.cli._options import (
 )
 from cascadesweep.credentials import redact
 from cascadesweep.messages import name_some
-from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
     from cascadesweep.storage.store import RunStore

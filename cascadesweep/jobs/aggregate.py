@@ -48,12 +48,12 @@ import numpy as np
 from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, aggregate_catalogue
 from cascadesweep.analysis.problems import unreliable_reasons
 from cascadesweep.analysis.verdicts import RULE_TEXT, statuses_text
+from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.views import RunsView, SweepView
 from cascadesweep.locations import is_url
-from cascadesweep.params import Selection
 from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:

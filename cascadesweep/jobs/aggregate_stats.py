@@ -27,12 +27,12 @@ from cascadesweep.analysis.finite_size import (
     plan_cells,
     plan_queries,
 )
+from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
 from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
 from cascadesweep.jobs.views import SweepView
 from cascadesweep.messages import with_progress
-from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
     from cascadesweep.storage.store import RunStore

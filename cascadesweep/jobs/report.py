@@ -50,6 +50,7 @@ from cascadesweep.analysis.turning import (
     order_parameter_table,
     turning_angle_density,
 )
+from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
@@ -58,7 +59,6 @@ from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
 from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
-from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
     from cascadesweep.analysis.definitions import AvalancheDefinition

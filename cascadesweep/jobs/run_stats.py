@@ -27,8 +27,8 @@ from cascadesweep.analysis.run_stats import (
     answer_query,
     compute_run_stats,
 )
+from cascadesweep.choices import Selection
 from cascadesweep.messages import progress_bar, with_progress
-from cascadesweep.params import Selection
 
 if TYPE_CHECKING:
     from cascadesweep.sweep.store import RunStore

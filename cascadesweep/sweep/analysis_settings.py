@@ -14,7 +14,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, field_validator
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.params import Selection
+from cascadesweep.choices import Selection
 
 __all__ = ["AnalysisSettings"]
 

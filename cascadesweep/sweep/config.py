@@ -100,11 +100,11 @@ from pydantic import (
 )
 
 from cascadesweep.analysis.definitions import trace_problem
+from cascadesweep.choices import Selection
 from cascadesweep.errors import InputError
 from cascadesweep.locations import is_url, resolve_location
 from cascadesweep.params import (
     PositionUpdate,
-    Selection,
     SimulationParams,
     Variant,
     WarmupAuto,

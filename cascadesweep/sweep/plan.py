@@ -31,8 +31,9 @@ import numpy as np
 
 from cascadesweep.analysis.selection import SelectionError, choose_window, selected_count
 from cascadesweep.analysis.stationarity import cell_drifts
+from cascadesweep.choices import Selection
 from cascadesweep.drift import Drift
-from cascadesweep.params import Selection, SimulationParams
+from cascadesweep.params import SimulationParams
 from cascadesweep.sweep.config import SweepConfig
 
 KEY_LENGTH = 24

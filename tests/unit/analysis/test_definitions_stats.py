@@ -7,7 +7,7 @@ import numpy as np
 from cascadesweep.analysis.definitions import AvalancheDefinition, redefine_avalanches
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.selection import select
-from cascadesweep.params import Selection
+from cascadesweep.choices import Selection
 from cascadesweep.sweep.stats_cache import entry_name
 from tests.unit.analysis.test_definitions import SERIES, _run
 

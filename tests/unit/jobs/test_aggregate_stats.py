@@ -19,8 +19,8 @@ from synthetic_sweep import rule_samples, store_synthetic_runs
 
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.synthetic import with_perturbations
+from cascadesweep.choices import Selection
 from cascadesweep.jobs.aggregate import run_aggregate
-from cascadesweep.params import Selection
 from cascadesweep.storage.store import RunStore
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.stats_cache import STATS, StatsCache, entry_name

@@ -14,7 +14,7 @@ import pytest
 from bad_input import invoke
 from hostile_zips import base_export, write_sweep
 
-from cascadesweep.params import Selection
+from cascadesweep.choices import Selection
 
 
 @pytest.fixture
