@@ -171,9 +171,17 @@ def cell_windows(cfg: SweepConfig, summaries: Iterable[Mapping[str, Any]]) -> di
     return out
 
 
-def selected_counts(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) -> dict[str, int]:
-    """Selected avalanches per rule label over the given runs of one (L, eta) group."""
-    windows = cell_windows(cfg, summaries)
+def selected_counts(
+    cfg: SweepConfig,
+    summaries: Sequence[Mapping[str, Any]],
+    windows: Mapping[str, int | None] | None = None,
+) -> dict[str, int]:
+    """Selected avalanches per rule label over the given runs of one (L, eta) group.
+
+    ``windows``: the group's :func:`cell_windows`, when the caller has them already.
+    """
+    if windows is None:
+        windows = cell_windows(cfg, summaries)
     sel = cfg.analysis.selection
     totals = {r.label: 0 for r in cfg.grid.thresholds}
     for summary in summaries:
@@ -198,7 +206,9 @@ def selected_counts(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) ->
     return totals
 
 
-def _without_response(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) -> set[str]:
+def _without_response(
+    cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]], windows: Mapping[str, int | None]
+) -> set[str]:
     """Rules whose runs hold avalanches but no induced response to select from.
 
     Under ``induced`` or ``first`` with ``window: auto``, a rule whose pooled
@@ -210,7 +220,6 @@ def _without_response(cfg: SweepConfig, summaries: Sequence[Mapping[str, Any]]) 
     """
     if cfg.analysis.selection is Selection.ALL or isinstance(cfg.analysis.window, int):
         return set()
-    windows = cell_windows(cfg, summaries)
     found: dict[str, int] = {}
     for summary in summaries:
         for i, label in enumerate(summary.get("rules", [])):
@@ -247,8 +256,10 @@ def plan_group_seeds(
     n_done = len(done)
     planned = len(initial)
     if n_done:
-        totals = selected_counts(cfg, list(done.values()))
-        unreachable = _without_response(cfg, list(done.values()))
+        runs = list(done.values())
+        windows = cell_windows(cfg, runs)
+        totals = selected_counts(cfg, runs, windows)
+        unreachable = _without_response(cfg, runs, windows)
         need = 0
         for label, target in targets.items():
             have = totals[label]
@@ -403,7 +414,7 @@ def summarize_cells(
             for rule in cfg.grid.thresholds:
                 cells[(variant, L, eta, rule.label)].drifts = cell_drifts(blocks, rule.label)
         windows = cell_windows(cfg, done)
-        for label, n in selected_counts(cfg, done).items():
+        for label, n in selected_counts(cfg, done, windows).items():
             cells[(variant, L, eta, label)].selected = n
             cells[(variant, L, eta, label)].window = windows[label]
     return list(cells.values())
