@@ -113,8 +113,10 @@ def job_kwargs(settings: ClusterSettings) -> dict[str, Any]:
 def jobqueue_cluster(settings: ClusterSettings, **overrides: Any) -> Any:
     """A SLURMCluster / PBSCluster built from the ``cluster.jobqueue`` block (not scaled)."""
     kwargs = job_kwargs(settings)
-    kwargs["scheduler_options"] = {"dashboard_address": "127.0.0.1:0"}
-    kwargs.update(overrides)
+    # the dashboard on loopback, a free port; scheduler options given here add to that
+    scheduler_options = {"dashboard_address": "127.0.0.1:0"}
+    scheduler_options.update(overrides.pop("scheduler_options", {}))
+    kwargs.update(overrides, scheduler_options=scheduler_options)
     if settings.kind not in (ClusterKind.SLURM, ClusterKind.PBS):
         raise InputError(f"cluster.kind {settings.kind.value!r} is not a batch system")
     try:

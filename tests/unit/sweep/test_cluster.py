@@ -29,6 +29,9 @@ def test_batch_block_gives_a_valid_job_script(tmp_path, kind):
     cluster = jobqueue_cluster(cfg.cluster, scheduler_options={"host": "127.0.0.1"})
     try:
         script = cluster.job_script()
+        # the scheduler options given add to the dashboard's: loopback, a free port (not 8787,
+        # which another cluster on the machine may hold)
+        assert cluster.dashboard_link.startswith("http://127.0.0.1:"), cluster.dashboard_link
     finally:
         cluster.close()
     lines = script.splitlines()
