@@ -21,6 +21,13 @@ TESTS = Path(__file__).resolve().parent
 #: Every test collected in this process (before ``-m`` deselects any) and its tiers.
 TIERS_SEEN = pytest.StashKey[dict[str, tuple[str, ...]]]()
 
+#: Dask's ``scheduler`` setting when the current test module started, and the modules that
+#: left it changed (a distributed ``Client`` that failed to start or was never closed leaves
+#: ``scheduler: dask.distributed`` behind, and every later in-process computation of the same
+#: test process then fails with "no Client active").
+_DASK_SCHEDULER: dict[str, object] = {}
+DASK_LEAKS: list[str] = []
+
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
@@ -76,6 +83,47 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return file_rank(path, tiers[0] if len(tiers) == 1 else None)
 
     items[:] = longest_first(items, rank)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
+    """Each test module leaves Dask's global ``scheduler`` setting as it found it.
+
+    Checked where the module's fixtures have been torn down (the teardown of its last test),
+    so a module's client may be the default for all of its tests. A module that leaves the
+    setting changed gets it restored, and is named at the end of the run.
+    """
+    yield
+    module = item.nodeid.split("::")[0]
+    if nextitem is not None and nextitem.nodeid.split("::")[0] == module:
+        return
+    dask = sys.modules.get("dask")
+    before = _DASK_SCHEDULER.get(module)
+    now = None if dask is None else dask.config.get("scheduler", None)
+    if now != before:
+        item.user_properties.append(("dask_leak", f"{module}: scheduler {before!r} -> {now!r}"))
+        if before is None:
+            dask.config.config.pop("scheduler", None)
+        else:
+            dask.config.set(scheduler=before)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    module = item.nodeid.split("::")[0]
+    if module not in _DASK_SCHEDULER:
+        dask = sys.modules.get("dask")
+        _DASK_SCHEDULER[module] = None if dask is None else dask.config.get("scheduler", None)
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    DASK_LEAKS.extend(value for name, value in report.user_properties if name == "dask_leak")
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Name the test modules whose Dask setting had to be restored."""
+    for line in DASK_LEAKS:
+        terminalreporter.write_line(f"dask config restored after {line}")
 
 
 @pytest.fixture(scope="session")

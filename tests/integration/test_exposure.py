@@ -18,6 +18,7 @@ import ipaddress
 import time
 from pathlib import Path
 
+import dask
 import psutil
 import pytest
 from sweep_helpers import (
@@ -197,3 +198,6 @@ def test_tls_scheduler_with_the_sweep_files_certificates(tmp_path: Path) -> None
     assert f"scheduler {address}" in proc.stderr
     stored = list((Path(cfg.store) / "complete").glob("*/zarr.json"))
     assert len(stored) == planned
+    # a client that failed to start leaves no distributed scheduler in this process's dask
+    # config (later in-process computations would ask for a client that is not there)
+    assert dask.config.get("scheduler", None) is None
