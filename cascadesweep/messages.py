@@ -53,6 +53,16 @@ def one_line_warnings() -> None:
     warnings.formatwarning = format_warning_line
 
 
+#: every bar's look: shown only on a terminal (``disable=None``), gone when done, its width
+#: following the terminal's, its rate smoothed over recent items
+_BAR_STYLE: dict[str, Any] = {
+    "disable": None,
+    "leave": False,
+    "dynamic_ncols": True,
+    "smoothing": 0.1,
+}
+
+
 def progress_bar(total: int | None, desc: str, unit: str = "run", **kw: Any) -> Any:
     """A tqdm bar with an ETA on stderr, shown only when stderr is a terminal.
 
@@ -63,10 +73,7 @@ def progress_bar(total: int | None, desc: str, unit: str = "run", **kw: Any) -> 
 
     from tqdm import tqdm
 
-    return tqdm(
-        total=total, desc=desc, unit=unit, file=sys.stderr, disable=None, leave=False,
-        dynamic_ncols=True, smoothing=0.1, **kw,
-    )  # fmt: skip
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, **_BAR_STYLE, **kw)
 
 
 def with_progress(

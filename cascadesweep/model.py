@@ -260,8 +260,13 @@ class Simulation:
         # the groups as plain tuples (fast to type for Numba; see vicsek.run_chunk); the
         # arrays are only ever updated in place, so these stay valid
         groups = (
-            self.particles, self.counters, self.config, self.work, self.reductions, self.detector
-        )  # fmt: skip
+            self.particles,
+            self.counters,
+            self.config,
+            self.work,
+            self.reductions,
+            self.detector,
+        )
         self._kernel_args: tuple[tuple[Any, ...], ...] = tuple(tuple(g) for g in groups)
 
     # -- views of the state ----------------------------------------------------------------
@@ -619,8 +624,15 @@ def prepare_kernels(params: SimulationParams) -> float:
         return 0.0
     t0 = time.perf_counter()
     tiny = make_params(
-        L=4, eta=0.2, variant=params.variant, steps=20, warmup=0, perturb_every=10,
-        sample_every=10, trace_frames=10, leader_weight=params.leader_weight,
-    )  # fmt: skip
+        L=4,
+        eta=0.2,
+        variant=params.variant,
+        steps=20,
+        warmup=0,
+        perturb_every=10,
+        sample_every=10,
+        trace_frames=10,
+        leader_weight=params.leader_weight,
+    )
     simulate(tiny, chunk_steps=20)
     return time.perf_counter() - t0

@@ -335,10 +335,11 @@ def _rebuild(
             attrs=dict(ds["threshold"].attrs),
         ),
         rule=xr.Variable(
-            ("avalanche",), np.repeat(np.array([p[0] for p in parts], dtype=object), n_each),
+            ("avalanche",),
+            np.repeat(np.array([p[0] for p in parts], dtype=object), n_each),
             attrs=dict(ds["rule"].attrs),
         ),
-    )  # fmt: skip
+    )
     if "n_avalanches" in ds:
         out["n_avalanches"] = xr.Variable(
             ("threshold_index",), np.array(n_each, np.int64), attrs=dict(ds["n_avalanches"].attrs)

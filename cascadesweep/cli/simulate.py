@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import typer
 
 from cascadesweep.cli._app import app
@@ -10,6 +12,12 @@ from cascadesweep.cli._options import (
     OVERWRITE,
 )
 from cascadesweep.params import PositionUpdate, Variant
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from cascadesweep.params import SimulationParams
+    from cascadesweep.recording import TrajectoryRecording
 
 
 @app.command("simulate", cls=Command)
@@ -59,19 +67,29 @@ def simulate_cmd(
     ),
 ) -> None:
     """Run one simulation, print a summary, optionally write its catalogue and trajectories."""
-    import math
     import warnings
 
     from cascadesweep.errors import InputError
-    from cascadesweep.model import NoiseFloorWarning, make_params, prepare_kernels, simulate
+    from cascadesweep.model import NoiseFloorWarning, make_params, prepare_kernels
     from cascadesweep.preflight import check_output_location
 
     kwargs: dict[str, object] = dict(
-        L=L, eta=eta, rho=rho, R=R, v0=v0, variant=variant, position_update=position_update,
+        L=L,
+        eta=eta,
+        rho=rho,
+        R=R,
+        v0=v0,
+        variant=variant,
+        position_update=position_update,
         leader_weight=leader_weight,
-        perturb_every=perturb_every, perturb_amplitude=perturb_amplitude, steps=steps,
-        warmup=warmup, seed=seed, sample_every=sample_every, trace_frames=trace_frames,
-    )  # fmt: skip
+        perturb_every=perturb_every,
+        perturb_amplitude=perturb_amplitude,
+        steps=steps,
+        warmup=warmup,
+        seed=seed,
+        sample_every=sample_every,
+        trace_frames=trace_frames,
+    )
     if threshold or threshold_factor:
         kwargs["thresholds"] = tuple(threshold)
         kwargs["threshold_factors"] = tuple(threshold_factor)
@@ -82,13 +100,41 @@ def simulate_cmd(
         params = make_params(**kwargs)
     for w in caught:
         typer.secho(f"warning: {w.message}", err=True, fg=typer.colors.YELLOW)
-    from cascadesweep.recording import record_trajectories, recording_from_options
+    from cascadesweep.recording import recording_from_options
 
     recording = recording_from_options(params, trajectories, record_frames, record_every)
 
     jit_seconds = prepare_kernels(params)  # so that the rate below is the kernel's own
+    ds, traj = _run(params, recording, chunk_steps, progress=not no_progress)
+    _echo_summary(params, ds, jit_seconds)
+    if out is not None:
+        try:
+            ds.to_zarr(out, mode="w" if overwrite else "w-", consolidated=False, zarr_format=3)
+        except (FileExistsError, ValueError) as exc:  # ValueError: zarr's "already exists"
+            raise InputError(f"--out: cannot write {out!r}: {exc}") from None
+        from cascadesweep.storage.files import consolidate_group
+
+        consolidate_group(out)  # one run, written once: xr.open_zarr(out) opens it, no warning
+        typer.echo(f"catalogue written to {out}")
+    if recording is not None and trajectories is not None and traj is not None:
+        from cascadesweep.io.export import write_netcdf
+
+        write_netcdf(traj, trajectories)
+        typer.echo(f"trajectories ({recording.frames} frames) written to {trajectories}")
+
+
+def _run(
+    params: SimulationParams,
+    recording: TrajectoryRecording | None,
+    chunk_steps: int,
+    progress: bool,
+) -> tuple[xr.Dataset, xr.Dataset | None]:
+    """The catalogue (and the recorded trajectories), with a progress bar if asked."""
+    from cascadesweep.model import simulate
+    from cascadesweep.recording import record_trajectories
+
     bar = None
-    if not no_progress:
+    if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=params.warmup + params.steps, unit="step", unit_scale=True)
@@ -99,14 +145,17 @@ def simulate_cmd(
 
     try:
         if recording is None:
-            ds = simulate(params, chunk_steps=chunk_steps, progress=_progress)
-        else:
-            ds, traj = record_trajectories(
-                params, recording, chunk_steps=chunk_steps, progress=_progress
-            )
+            return simulate(params, chunk_steps=chunk_steps, progress=_progress), None
+        return record_trajectories(params, recording, chunk_steps=chunk_steps, progress=_progress)
     finally:
         if bar is not None:
             bar.close()
+
+
+def _echo_summary(params: SimulationParams, ds: xr.Dataset, jit_seconds: float) -> None:
+    """The run, its avalanches per threshold, its polarization and the kernel's rate."""
+    import math
+
     typer.echo(
         f"N={params.n_particles} L={params.L} eta={params.eta} variant={params.variant.value} "
         f"steps={params.steps} (+{params.warmup} warm-up)"
@@ -123,17 +172,3 @@ def simulate_cmd(
         f"{ds.attrs['particle_updates_per_second'] / 1e6:.2f} M particle-updates/s"
         + (f" (Numba compilation before it, {jit_seconds:.1f} s, excluded)" if jit_seconds else "")
     )
-    if out is not None:
-        try:
-            ds.to_zarr(out, mode="w" if overwrite else "w-", consolidated=False, zarr_format=3)
-        except (FileExistsError, ValueError) as exc:  # ValueError: zarr's "already exists"
-            raise InputError(f"--out: cannot write {out!r}: {exc}") from None
-        from cascadesweep.storage.files import consolidate_group
-
-        consolidate_group(out)  # one run, written once: xr.open_zarr(out) opens it, no warning
-        typer.echo(f"catalogue written to {out}")
-    if recording is not None and trajectories is not None:
-        from cascadesweep.io.export import write_netcdf
-
-        write_netcdf(traj, trajectories)
-        typer.echo(f"trajectories ({recording.frames} frames) written to {trajectories}")

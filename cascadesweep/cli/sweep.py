@@ -44,19 +44,8 @@ def sweep_validate(
 ) -> None:
     """Check a sweep file and what `submit` will need; every problem at once (writes nothing)."""
     from cascadesweep.sweep.plan import plan_runs
-    from cascadesweep.sweep.runner import load_submission
 
-    cfg = load_submission(
-        file,
-        scale,
-        sets=sets,
-        scheduler=scheduler,
-        workers=workers,
-        tracking_uri=tracking_uri,
-        force=force,
-    )
-    for note in cfg.warnings():
-        typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
+    cfg = _submission(file, scale, sets, scheduler, workers, tracking_uri, force)
     specs = plan_runs(cfg)
     typer.echo(
         f"{file}: valid sweep {cfg.name!r}: "
@@ -66,6 +55,34 @@ def sweep_validate(
         f"({cfg.model.steps} recorded steps each); store {redact(cfg.store)}; "
         f"tracking {redact(cfg.tracking_uri)}"
     )
+
+
+def _submission(
+    file: str,
+    scale: str | None,
+    sets: list[str],
+    scheduler: str | None,
+    workers: int | None,
+    tracking_uri: str | None,
+    force: bool,
+    track: bool | None = None,
+) -> SweepConfig:
+    """The sweep file with the command's options, checked ready to submit; its warnings shown."""
+    from cascadesweep.sweep.runner import load_submission
+
+    cfg = load_submission(
+        file,
+        scale,
+        sets=sets,
+        scheduler=scheduler,
+        workers=workers,
+        tracking_uri=tracking_uri,
+        track=track,
+        force=force,
+    )
+    for note in cfg.warnings():
+        typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
+    return cfg
 
 
 @app.command("submit", cls=Command)
@@ -92,12 +109,16 @@ def sweep_submit(
     """Run every missing run of a sweep on Dask, store it, track it in MLflow."""
     from cascadesweep.sweep import runner
 
-    cfg = runner.load_submission(
-        file, scale, sets=sets, scheduler=scheduler, workers=workers, tracking_uri=tracking_uri,
-        track=False if no_track else None, force=force,
-    )  # fmt: skip
-    for note in cfg.warnings():
-        typer.secho(f"warning: {note}", err=True, fg=typer.colors.YELLOW)
+    cfg = _submission(
+        file,
+        scale,
+        sets,
+        scheduler,
+        workers,
+        tracking_uri,
+        force,
+        track=False if no_track else None,
+    )
     if dry_run:
         from cascadesweep.sweep.dry_run import plan_dry_run
 
@@ -142,9 +163,11 @@ def sweep_status(
     from cascadesweep.sweep.plan import plan_runs, summarize_cells
 
     cfg = load_sweep(file, scale, force=force, sets=sets).with_overrides(
-        selection=selection, window=window_value(window), min_active=min_active,
+        selection=selection,
+        window=window_value(window),
+        min_active=min_active,
         merge_gap=merge_gap,
-    )  # fmt: skip
+    )
     store = RunStore(cfg.store, cfg.store_options)
     summaries = store.summaries() if store.exists() else {}
     specs = plan_runs(cfg, summaries)
@@ -322,9 +345,12 @@ def sweep_import(
     target = cfg.store if store is None else load_sweep_store(store)
     verify = VerifyPlan(fraction=verify_fraction) if verify_physics else None
     report = import_runs(
-        archive, RunStore(target, cfg.store_options if store is None else None), cfg=cfg,
-        verify=verify, echo=progress_note,
-    )  # fmt: skip
+        archive,
+        RunStore(target, cfg.store_options if store is None else None),
+        cfg=cfg,
+        verify=verify,
+        echo=progress_note,
+    )
     note = f" (exported from sweep {report.sweep})" if report.sweep != cfg.name else ""
     typer.echo(
         f"imported {len(report.added)} runs into {target}, {len(report.kept)} already "

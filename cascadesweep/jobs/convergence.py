@@ -88,9 +88,8 @@ def convergence_section(
             body.append("")
             for r in convergence_rows(points):
                 rows.append(
-                    {"variant": variant, "selection": selection, "eta": eta,
-                     "rule": lab, **r}
-                )  # fmt: skip
+                    {"variant": variant, "selection": selection, "eta": eta, "rule": lab, **r}
+                )
     if rows:
         lines += [
             "## Convergence with the range of system sizes",

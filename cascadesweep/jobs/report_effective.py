@@ -45,15 +45,27 @@ def effective_section(
                 name = save(fig, f"effective_{tag}")
                 pairs = eff.kind == "pair"
                 for lo, hi, s, e in zip(
-                    eff.L_lo[pairs], eff.L_hi[pairs], eff.slope[pairs], eff.slope_err[pairs],
+                    eff.L_lo[pairs],
+                    eff.L_hi[pairs],
+                    eff.slope[pairs],
+                    eff.slope_err[pairs],
                     strict=True,
-                ):  # fmt: skip
+                ):
                     rows.append(
-                        {"variant": cell.variant, "selection": selection, "eta": cell.eta,
-                         "rule": cell.rule, "exponent": eff.names[0], "L_lo": float(lo),
-                         "L_hi": float(hi), "value": float(s), "err": float(e),
-                         "drift": eff.drift, "drift_z": eff.drift_z}
-                    )  # fmt: skip
+                        {
+                            "variant": cell.variant,
+                            "selection": selection,
+                            "eta": cell.eta,
+                            "rule": cell.rule,
+                            "exponent": eff.names[0],
+                            "L_lo": float(lo),
+                            "L_hi": float(hi),
+                            "value": float(s),
+                            "err": float(e),
+                            "drift": eff.drift,
+                            "drift_z": eff.drift_z,
+                        }
+                    )
                     out.append(
                         f"| {cell.variant} | {selection} | {cell.eta:g} | {cell.rule} | "
                         f"{eff.names[0]} | {lo:g}-{hi:g} | {s:.3f} ± {e:.3f} | "

@@ -364,11 +364,10 @@ def _wrap(v, L):
 
 
 @njit(cache=True, inline="always")
-def _update_one(
-    i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale, chord2, approx, new_heading
-):
+def _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, consts, chord2, approx):
     """Particle ``i`` of pass 2, given the sine and cosine of its noise angle."""
     cl, sl, w_in, w_out = lead
+    v0, L, bin_scale, new_heading = consts
     w = w_in if leader_flag[i] else w_out
     ax = vx[i] + w * cl
     ay = vy[i] + w * sl
@@ -408,10 +407,7 @@ def _update_one(
 
 
 @njit(cache=True, nogil=True)
-def _update(
-    x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2, approx,
-    new_heading,
-):  # fmt: skip
+def _update(x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, consts, chord2, approx):
     """Pass 2 (branch-free, vectorised): leader term, new headings, turns, moves.
 
     ``lead = (cos, sin, w_in, w_out)``: the leader's heading and the weight it
@@ -424,19 +420,18 @@ def _update(
 
     Noise angles up to pi/4 (``eta < 1/4``) take :func:`sincos_quarter`, the
     same bits as :func:`sincos` there without its quadrant reduction.
-    ``new_heading``: move with ``e(t+1)`` instead of ``e(t)``.
+    ``consts = (v0, L, bin_scale, new_heading)``: the speed, the box side, the
+    scale of the turn-angle bins and whether to move with ``e(t+1)`` instead of ``e(t)``.
     """
     n = x.shape[0]
     if noise_scale <= _QUARTER_SAFE:
         for i in range(n):
             sa, ca = sincos_quarter(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
-            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
-                        chord2, approx, new_heading)  # fmt: skip
+            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, consts, chord2, approx)
     else:
         for i in range(n):
             sa, ca = sincos(noise_scale * (2.0 * (u1[i] - 1.0) - 1.0))
-            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, v0, L, bin_scale,
-                        chord2, approx, new_heading)  # fmt: skip
+            _update_one(i, x, y, c, s, vx, vy, leader_flag, lead, sa, ca, consts, chord2, approx)
 
 
 @njit(cache=True, inline="always")
@@ -570,6 +565,7 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
         mode = 2 if variant == SHORT_RANGE_LEADER else 1
 
     bin_scale = n_bins / math.pi
+    consts = (v0, L, bin_scale, new_heading)  # pass 2's constants (see _update)
     u1 = bits.view(np.float64)
     nb_start = np.zeros(n + 1, np.uint64)  # unsigned offsets and slots (cells.py)
     nb = np.empty(8 * n + 64, np.uint32)
@@ -652,10 +648,7 @@ def run_chunk(particles, counters, cfg, work, red, det, max_steps):
         if has_leader and new_heading:  # its own e(t+1) is the heading it keeps
             xl = x[ls] + v0 * cl
             yl = y[ls] + v0 * sl
-        _update(
-            x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, v0, L, bin_scale, chord2,
-            approx, new_heading,
-        )  # fmt: skip
+        _update(x, y, c, s, vx, vy, leader_flag, lead, u1, noise_scale, consts, chord2, approx)
         if has_leader and new_heading:
             x[ls] = _wrap(xl, L)
             y[ls] = _wrap(yl, L)

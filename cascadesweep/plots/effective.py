@@ -28,9 +28,14 @@ def plot_effective_exponents(
             continue
         mid = np.sqrt(eff.L_lo[m] * eff.L_hi[m])
         ax.errorbar(
-            mid, eff.slope[m], yerr=eff.slope_err[m], marker=marker, ls="none", capsize=2,
+            mid,
+            eff.slope[m],
+            yerr=eff.slope_err[m],
+            marker=marker,
+            ls="none",
+            capsize=2,
             label=f"{name}_eff ({kind}s)",
-        )  # fmt: skip
+        )
     if glob is not None and np.isfinite(glob):
         ax.axhline(glob, color="0.5", lw=1, label=f"{name} (all sizes)")
     ax.set_xscale("log")

@@ -192,8 +192,10 @@ def plot_convergence(
     reading order: ``D``, ``tau_s``, ``z``, ``tau_t``.
     """
     fig, axes = axes_grid(2, 2, size=(3.6, 2.8))
-    styles = {"L_min": ("o-", "smallest L varies ($L_{max}$ fixed)"),
-              "L_max": ("s--", "largest L varies ($L_{min}$ fixed)")}  # fmt: skip
+    styles = {
+        "L_min": ("o-", "smallest L varies ($L_{max}$ fixed)"),
+        "L_max": ("s--", "largest L varies ($L_{min}$ fixed)"),
+    }
     for ax, name in zip(axes.ravel(), ("D", "tau_s", "z", "tau_t"), strict=True):
         for kind, (fmt, label) in styles.items():
             pts = [p for p in points if p.kind == kind]
@@ -203,11 +205,13 @@ def plot_convergence(
             y = np.array([p.values.get(name, np.nan) for p in pts])
             err = np.array(
                 [
-                    np.hypot(p.values.get(f"{name}_err", np.nan),
-                             np.nan_to_num(p.values.get(f"{name}_sys", 0.0)))
+                    np.hypot(
+                        p.values.get(f"{name}_err", np.nan),
+                        np.nan_to_num(p.values.get(f"{name}_sys", 0.0)),
+                    )
                     for p in pts
                 ]
-            )  # fmt: skip
+            )
             ax.errorbar(x, y, yerr=err, fmt=fmt, ms=3, lw=0.9, capsize=2, label=label)
         if paper and name in paper:
             v, e = paper[name]

@@ -173,9 +173,19 @@ def marker_problems(key: str, marker: Any, *, run_key: bool = True) -> list[str]
 
 # -- the Zarr metadata of a run group -----------------------------------------------------------
 _DTYPES = {
-    "bool": 1, "int8": 1, "int16": 2, "int32": 4, "int64": 8, "uint8": 1, "uint16": 2,
-    "uint32": 4, "uint64": 8, "float32": 4, "float64": 8, "string": 1,
-}  # fmt: skip
+    "bool": 1,
+    "int8": 1,
+    "int16": 2,
+    "int32": 4,
+    "int64": 8,
+    "uint8": 1,
+    "uint16": 2,
+    "uint32": 4,
+    "uint64": 8,
+    "float32": 4,
+    "float64": 8,
+    "string": 1,
+}
 _CODECS = {"bytes", "zstd", "vlen-utf8", "blosc", "gzip", "crc32c", "transpose"}
 _DIM = Annotated[int, Field(strict=True, ge=0, le=2**40)]
 _POS = Annotated[int, Field(strict=True, ge=1, le=2**40)]

@@ -281,8 +281,9 @@ def _worker_job_script(settings: ClusterSettings) -> str:
     from dask_jobqueue.slurm import SLURMJob
 
     job_cls = SLURMJob if settings.kind is ClusterKind.SLURM else PBSJob
-    job = job_cls(scheduler="tcp://127.0.0.1:8786", name="cascadesweep-preflight",
-                  **job_kwargs(settings))  # fmt: skip
+    job = job_cls(
+        scheduler="tcp://127.0.0.1:8786", name="cascadesweep-preflight", **job_kwargs(settings)
+    )
     return str(job.job_script())
 
 

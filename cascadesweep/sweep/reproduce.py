@@ -78,9 +78,12 @@ def run_params(
     if cfg is not None:
         try:
             spec = make_spec(
-                cfg, int(summary["L"]), float(summary["eta"]), int(summary["seed"]),
+                cfg,
+                int(summary["L"]),
+                float(summary["eta"]),
+                int(summary["seed"]),
                 str(summary["variant"]),
-            )  # fmt: skip
+            )
         except (KeyError, TypeError, ValueError):
             return None, "unknown"
         if spec.key == key:

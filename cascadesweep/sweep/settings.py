@@ -47,8 +47,15 @@ class _Section(BaseModel):
 
 
 _TRACKING_SCHEMES = (
-    "sqlite", "file", "http", "https", "postgresql", "mysql", "mssql", "databricks",
-)  # fmt: skip
+    "sqlite",
+    "file",
+    "http",
+    "https",
+    "postgresql",
+    "mysql",
+    "mssql",
+    "databricks",
+)
 _TRACKING_HELP = (
     "use sqlite:///FILE, file:///DIR, http(s)://HOST[:PORT], postgresql://USER@HOST/DB, "
     "databricks[://PROFILE], or a local folder written as /abs/path, ./rel/path or ~/path"

@@ -232,6 +232,8 @@ def entry_digest(entry: dict[str, Any]) -> str:
     """SHA-256 of an entry's identity and statistics (canonical JSON), kept beside them."""
     text = json.dumps(
         {"identity": entry["identity"], "stats": entry["stats"]},
-        sort_keys=True, separators=(",", ":"), allow_nan=True,
-    )  # fmt: skip
+        sort_keys=True,
+        separators=(",", ":"),
+        allow_nan=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()

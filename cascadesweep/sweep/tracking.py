@@ -96,7 +96,7 @@ _EXPONENT_COLUMNS = tuple(
 VIEW_COLUMNS = (
     ("params", ("variant", "L_values", "selection", "merge_gap", "min_active", "size_q_range")),
     ("metrics", (*_EXPONENT_COLUMNS, "runs_done", "avalanches")),
-)  # fmt: skip
+)
 
 
 Echo = Callable[[str], None]

@@ -273,9 +273,14 @@ def upsert_child_run(
         new_params = {k: v for k, v in (params or {}).items() if k not in have} or None
     changed = {k: float(v) for k, v in (metrics or {}).items() if latest.get(k) != float(v)}
     operation = log_batch(
-        client, run_id, params=new_params, metrics=changed, tags=tags, step=step,
+        client,
+        run_id,
+        params=new_params,
+        metrics=changed,
+        tags=tags,
+        step=step,
         synchronous=pending is None,
-    )  # fmt: skip
+    )
     if pending is not None and operation is not None:
         pending.append(operation)
     current = "RUNNING" if found is None else found.info.status
