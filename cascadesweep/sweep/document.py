@@ -112,7 +112,7 @@ class _BoundedLoader(yaml.SafeLoader):
             return ".".join(parts[:6]) + f"...({len(parts)} levels)"
         return ".".join(parts)
 
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
         self._fields.append(_component(parent, index))
         try:
             event = self.peek_event()
