@@ -57,6 +57,8 @@ from cascadesweep.locations import is_url
 from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import SweepConfig
 
@@ -380,7 +382,7 @@ def _variants_cells(
     boot: Bootstrap,
     *,
     method: str,
-    client: Any,
+    client: Client | None,
     cluster: bool | None,
     say: Echo,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
@@ -420,7 +422,7 @@ def run_aggregate(
     selection: str | None = None,
     window: int | str | None = None,
     method: str = "stats",
-    client: Any = None,
+    client: Client | None = None,
     cluster: bool | None = False,
 ) -> AggregateReport:
     """The ``cascadesweep aggregate`` job for a loaded sweep config (see the module docstring).

@@ -16,7 +16,7 @@ goes through the same steps.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
@@ -35,6 +35,8 @@ from cascadesweep.jobs.views import SweepView
 from cascadesweep.messages import with_progress
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from cascadesweep.storage.store import RunStore
 
 __all__ = ["aggregate_store"]
@@ -46,7 +48,7 @@ def aggregate_store(
     rules: list[str],
     sel: Selection,
     win: int | str | None,
-    client: Any,
+    client: Client | None,
     say: Callable[[str], None],
     *,
     boot: Bootstrap = Bootstrap(),

@@ -61,6 +61,8 @@ from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.sweep.config import SweepConfig
 
@@ -558,7 +560,7 @@ def _gather_selections(
     boot: Bootstrap,
     *,
     definition: AvalancheDefinition,
-    client: Any,
+    client: Client | None,
     cluster: bool,
     say: Echo,
 ) -> dict[str, SelectionData]:
@@ -660,7 +662,7 @@ def build_report(
     selections: Sequence[str] | None = None,
     overwrite: bool = False,
     keys: Iterable[str] | None = None,
-    client: Any = None,
+    client: Client | None = None,
     cluster: bool | None = False,
 ) -> ReportResult:
     """Regenerate every figure the sweep's store allows and the Markdown summary.

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import xarray as xr
 
@@ -34,6 +34,9 @@ from cascadesweep.catalogue import stack_runs
 from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
 from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 __all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
 
@@ -120,7 +123,7 @@ def gather(
     wanted: Mapping[Selection, Sequence[str]],
     *,
     window: int | str | None,
-    client: Any,
+    client: Client | None,
     say: Callable[[str], None],
     boot: Bootstrap,
     fss_variants: Sequence[str],

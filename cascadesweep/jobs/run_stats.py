@@ -31,7 +31,9 @@ from cascadesweep.choices import Selection
 from cascadesweep.messages import progress_bar, with_progress
 
 if TYPE_CHECKING:
-    from cascadesweep.sweep.store import RunStore
+    from distributed import Client
+
+    from cascadesweep.storage.store import RunStore
 
 __all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
 
@@ -110,7 +112,7 @@ def _answer(stats: dict[str, RunStats], queries: Mapping[str, RunQuery]) -> dict
 class StatsCollection:
     """The compact statistics of a sweep's runs and the means to query the full ones."""
 
-    def __init__(self, compact: list[RunStats], held: dict[str, Any], client: Any = None):
+    def __init__(self, compact: list[RunStats], held: dict[str, Any], client: Client | None = None):
         self.compact = compact
         # run key -> the future of its full statistics (client), or the arguments that read
         # them back from the cache (in process: one run's full statistics at a time)
@@ -153,7 +155,7 @@ def collect_run_stats(
     keys_rules: Mapping[str, Sequence[str]],
     selection: Selection,
     windows: Mapping[tuple[str, str], int | None],
-    client: Any = None,
+    client: Client | None = None,
     definition: AvalancheDefinition | None = None,
 ) -> StatsCollection:
     """Compute (or read back) every run's statistics, one task per run.

@@ -26,6 +26,7 @@ from cascadesweep.analysis.stationarity import (
     drifting,
 )
 from cascadesweep.drift import REL_DRIFT, Z_DRIFT, Drift
+from cascadesweep.jobs.views import RunsView
 from cascadesweep.plots.stationarity import stationarity_figure
 
 __all__ = ["run_blocks", "stationarity_section"]
@@ -34,7 +35,7 @@ _COLUMNS = ("neighbours", "polarization", "rate_early", "duration_early", "size_
 
 
 def run_blocks(
-    store: Any,
+    store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     keys: Iterable[str],
     say: Callable[[str], None] = lambda _m: None,
@@ -62,7 +63,7 @@ def _cell(d: Drift) -> str:
 
 
 def stationarity_section(
-    store: Any,
+    store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     keys: Iterable[str],
     rules: Iterable[str],

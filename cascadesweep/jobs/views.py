@@ -4,7 +4,7 @@ The aggregation and report jobs (:mod:`cascadesweep.jobs.aggregate`,
 :mod:`cascadesweep.jobs.aggregate_stats`, :mod:`cascadesweep.jobs.report`,
 :mod:`cascadesweep.jobs.report_stats`) take these views instead of ``Any``:
 :class:`~cascadesweep.sweep.config.SweepConfig` and
-:class:`~cascadesweep.sweep.store.RunStore` satisfy them (mypy checks it at every
+:class:`~cascadesweep.storage.store.RunStore` satisfy them (mypy checks it at every
 call), and so does any other backend of the store that offers the same reads.
 """
 

@@ -32,12 +32,15 @@ import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
 from cascadesweep.errors import InputError
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.settings import ClusterKind, ClusterSettings
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 #: Interface every locally started Dask process binds to.
 LOOPBACK = "127.0.0.1"
@@ -176,7 +179,7 @@ def local_cluster(workers: int) -> Any:
 
 
 @contextlib.contextmanager
-def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Any]:
+def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Client]:
     """A :class:`distributed.Client` for the sweep's cluster; the cluster closes on exit.
 
     The Dask dashboard address is printed through ``echo``.

@@ -29,7 +29,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, StoreError
@@ -41,6 +41,9 @@ from cascadesweep.sweep.plan import RunSpec, plan_group, plan_runs, summarize_ce
 from cascadesweep.sweep.stored import verify_run_summary
 from cascadesweep.sweep.tracking import SweepTracker
 from cascadesweep.sweep.tracking_thread import BackgroundTracker, store_counts
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 TASK_PREFIX = "cascadesweep-run-"
 
@@ -211,7 +214,7 @@ def _progress(total: int, initial: int, name: str, enabled: bool) -> Any:
 
 def run_sweep(
     cfg: SweepConfig,
-    client: Any,
+    client: Client,
     *,
     tracker: SweepTracker | None = None,
     progress: bool = True,
@@ -328,7 +331,7 @@ class _Submission:
     """The state of one submission while its tasks complete: futures, summaries, the report."""
 
     cfg: SweepConfig
-    client: Any
+    client: Client
     store: RunStore
     summaries: dict[str, dict[str, Any]]
     report: SweepReport

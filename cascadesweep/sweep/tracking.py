@@ -59,7 +59,7 @@ import json
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cascadesweep.credentials import redact
 from cascadesweep.errors import TrackingUnavailable
@@ -79,6 +79,9 @@ from cascadesweep.tracking.client import (
     upsert_child_run,
 )
 from cascadesweep.tracking.outage import client_identity, client_is_gone
+
+if TYPE_CHECKING:
+    from cascadesweep.tracking.client import TrackingClient
 
 TAG_CELL = "cascadesweep.cell"
 TAG_CONFIG_DIGEST = "cascadesweep.config_sha256"
@@ -122,7 +125,7 @@ def runs_view_state() -> str:
     return json.dumps({**view, "columnOrder": order})
 
 
-def ensure_experiment(client: Any, cfg: SweepConfig) -> str:
+def ensure_experiment(client: TrackingClient, cfg: SweepConfig) -> str:
     """Id of the sweep's experiment (named ``cfg.name``), created if missing, with its view."""
     exp = client.get_experiment_by_name(cfg.name)
     if exp is not None:
@@ -165,7 +168,10 @@ def find_experiment(cfg: SweepConfig) -> tuple[str | None, str | None]:
 
 
 def get_sweep_run_id(
-    client: Any, cfg: SweepConfig, create: bool = True, tags: Mapping[str, str] | None = None
+    client: TrackingClient,
+    cfg: SweepConfig,
+    create: bool = True,
+    tags: Mapping[str, str] | None = None,
 ) -> str | None:
     """The parent run id of a sweep (tags ``cascadesweep.sweep``, ``cascadesweep.role=sweep``).
 
@@ -228,7 +234,7 @@ class SweepTracker:
         self.echo = echo or _stderr
         self.enabled = cfg.tracking.enabled if enabled is None else enabled
         self.error: str | None = None
-        self.client: Any = None
+        self.client: TrackingClient | None = None
         self.experiment_id: str | None = None
         self.parent_run_id: str | None = None
         self._cell_runs: dict[str, str] = {}
@@ -294,7 +300,7 @@ class SweepTracker:
         return {TAG_CLIENT: self.identity, TAG_HEARTBEAT: f"{time.time():.0f}"}
 
     def _mark_stale(self, holder: str, counts: Mapping[str, float]) -> None:
-        assert self.parent_run_id is not None
+        assert self.client is not None and self.parent_run_id is not None
         host, _, rest = holder.partition("|")
         pid = rest.partition("|")[0]
         note = (
@@ -318,14 +324,14 @@ class SweepTracker:
         """Record that this client still holds the parent run."""
         if not self.active or self.held_by is not None:
             return
-        assert self.parent_run_id is not None
+        assert self.client is not None and self.parent_run_id is not None
         try:
             log_batch(self.client, self.parent_run_id, tags=self._heartbeat_tags())
         except Exception as exc:
             self._fail(exc)
 
     def _log_config(self) -> None:
-        assert self.parent_run_id is not None
+        assert self.client is not None and self.parent_run_id is not None
         name = self.cfg.source_path.name if self.cfg.source_path else f"{self.cfg.name}.yaml"
         text = self.cfg.source_text or json.dumps(self.cfg.model_dump(mode="json"), indent=2)
         log_text_artifact(self.client, self.parent_run_id, name, text, "config")
@@ -339,6 +345,7 @@ class SweepTracker:
         """Upsert the child run of each cell with its counts and throughput."""
         if not self.active:
             return
+        assert self.client is not None
         assert self.experiment_id is not None and self.parent_run_id is not None
         try:
             known = child_runs(self.client, self.experiment_id, self.parent_run_id, ROLE_CELL)
@@ -388,7 +395,7 @@ class SweepTracker:
         """Metrics of the parent run (totals, wall time, throughput)."""
         if not self.active:
             return
-        assert self.parent_run_id is not None
+        assert self.client is not None and self.parent_run_id is not None
         try:
             log_batch(self.client, self.parent_run_id, metrics=metrics, step=step)
         except Exception as exc:
@@ -411,6 +418,7 @@ class SweepTracker:
                 check_tracking(self.cfg.tracking_uri, timeout=2.0)
             except TrackingUnavailable:
                 return
+        assert self.client is not None  # it opened the parent run
         try:
             self.client.set_terminated(self.parent_run_id, status=status)
         except Exception as exc:

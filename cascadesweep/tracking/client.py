@@ -24,11 +24,15 @@ import urllib.error
 import urllib.request
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from cascadesweep.credentials import http_auth, redact, split_userinfo
 from cascadesweep.errors import TrackingUnavailable
 from cascadesweep.tracking.outage import bound_http_requests
+
+if TYPE_CHECKING:
+    from mlflow import MlflowClient
+    from mlflow.entities import Run
 
 __all__ = [
     "PARENT_TAG",
@@ -41,6 +45,7 @@ __all__ = [
     "TAG_STORE",
     "TAG_SWEEP",
     "TAG_VERSION",
+    "TrackingClient",
     "check_tracking",
     "child_runs",
     "create_sqlite_once",
@@ -52,6 +57,10 @@ __all__ = [
     "tracking_client",
     "upsert_child_run",
 ]
+
+#: the client every helper here takes, an :class:`mlflow.MlflowClient`
+#: (:func:`tracking_client`); its name for the modules that may not import ``mlflow``
+TrackingClient: TypeAlias = "MlflowClient"
 
 TAG_SWEEP = "cascadesweep.sweep"
 TAG_ROLE = "cascadesweep.role"
@@ -94,7 +103,7 @@ def check_tracking(uri: str, timeout: float = 3.0) -> None:
             raise TrackingUnavailable(f"cannot write the tracking file {path}")
 
 
-def tracking_client(uri: str) -> Any:
+def tracking_client(uri: str) -> TrackingClient:
     """An ``mlflow.MlflowClient`` for ``uri`` (creating a SQLite file's directory).
 
     For an HTTP server the request timeout and retries are bounded first
@@ -162,7 +171,7 @@ def provenance_tags() -> dict[str, str]:
     return tags
 
 
-def find_run(client: Any, experiment_id: str, tags: Mapping[str, str]) -> Any | None:
+def find_run(client: TrackingClient, experiment_id: str, tags: Mapping[str, str]) -> Run | None:
     flt = " and ".join(f"tags.`{k}` = '{v}'" for k, v in tags.items())
     runs = client.search_runs(
         [experiment_id], filter_string=flt, max_results=2, order_by=["attributes.start_time ASC"]
@@ -171,7 +180,7 @@ def find_run(client: Any, experiment_id: str, tags: Mapping[str, str]) -> Any | 
 
 
 def log_batch(
-    client: Any,
+    client: TrackingClient,
     run_id: str,
     params: Mapping[str, Any] | None = None,
     metrics: Mapping[str, float] | None = None,
@@ -199,10 +208,12 @@ def log_batch(
 _SEARCH: Any = object()
 
 
-def child_runs(client: Any, experiment_id: str, parent_run_id: str, role: str) -> dict[str, Any]:
+def child_runs(
+    client: TrackingClient, experiment_id: str, parent_run_id: str, role: str
+) -> dict[str, Run]:
     """Key (tag ``cascadesweep.key``) -> run of every child of ``parent_run_id`` with ``role``."""
     flt = f"tags.`{PARENT_TAG}` = '{parent_run_id}' and tags.`{TAG_ROLE}` = '{role}'"
-    out: dict[str, Any] = {}
+    out: dict[str, Run] = {}
     token = None
     while True:
         page = client.search_runs(
@@ -220,7 +231,7 @@ def child_runs(client: Any, experiment_id: str, parent_run_id: str, role: str) -
 
 
 def upsert_child_run(
-    client: Any,
+    client: TrackingClient,
     experiment_id: str,
     parent_run_id: str,
     *,
@@ -292,7 +303,9 @@ def upsert_child_run(
     return run_id
 
 
-def log_text_artifact(client: Any, run_id: str, name: str, text: str, path: str = "") -> None:
+def log_text_artifact(
+    client: TrackingClient, run_id: str, name: str, text: str, path: str = ""
+) -> None:
     """Write ``text``, credentials redacted, as the artifact ``path/name`` of a run."""
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / name
