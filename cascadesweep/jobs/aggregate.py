@@ -34,7 +34,6 @@ leaves the files written.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import tempfile
@@ -392,17 +391,15 @@ def _variants_cells(
     if method == "stats":
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
-        from cascadesweep.sweep.cluster import open_client
+        from cascadesweep.sweep.cluster import client_or_cluster
         from cascadesweep.sweep.settings import ClusterKind
 
         if cluster is None:
             cluster = cfg.cluster.kind is not ClusterKind.LOCAL
         try:
-            with contextlib.ExitStack() as stack:
-                if client is None and cluster:
-                    client = stack.enter_context(open_client(cfg, echo=say))
+            with client_or_cluster(cfg, client, cluster, echo=say) as dask:
                 return aggregate_store(
-                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
+                    cfg, store, rules, sel, win, dask, say, boot=boot, definition=definition
                 )
         except NoSummaryHistograms as exc:
             if not definition.is_default:

@@ -20,19 +20,12 @@ from typing import TYPE_CHECKING
 
 from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import (
-    Bootstrap,
-    CellAnalysis,
-    finish_cells,
-    plan_cells,
-    plan_queries,
-)
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, plan_cells
 from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import StoreError
-from cascadesweep.jobs.run_stats import collect_run_stats, prune_cache
+from cascadesweep.jobs.run_stats import collect_run_stats, finish_planned, prune_cache
 from cascadesweep.jobs.views import SweepView
-from cascadesweep.messages import with_progress
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -102,20 +95,7 @@ def aggregate_store(
             store.url, store.storage_options, keys_rules, sel, windows, client, definition
         )
         plans = plan_cells(collection.compact, rules, cfg.grid.eta)
-        answers = collection.answer(plan_queries(plans))
-        collection.release()
-        cells = []
-        for plan in with_progress(plans, f"cells {variant or sel.value}", unit="cell"):
-            cells.extend(
-                finish_cells(
-                    [plan],
-                    answers,
-                    variant=variant,
-                    selection=sel,
-                    windows=described,
-                    boot=boot,
-                    definition=definition,
-                )
-            )
+        desc = f"cells {variant or sel.value}"
+        cells = finish_planned(collection, plans, desc, variant, sel, described, boot, definition)
         out.append((variant, cells))
     return out, len(summaries)

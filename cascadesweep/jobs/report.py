@@ -32,7 +32,6 @@ cache is the only thing written to the store; nothing goes to MLflow.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -566,7 +565,7 @@ def _gather_selections(
 ) -> dict[str, SelectionData]:
     """Per-run statistics of every selection the sections draw, on ``client`` or the cluster."""
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
-    from cascadesweep.sweep.cluster import open_client
+    from cascadesweep.sweep.cluster import client_or_cluster
 
     present = {str(s.get("variant", "")) for s in mine.values()}
     leaders = [v for v in LEADER_VARIANTS if v in present]
@@ -574,16 +573,14 @@ def _gather_selections(
     if "standard" in present:
         wanted.setdefault(Selection.ALL, []).append("standard")
     try:
-        with contextlib.ExitStack() as stack:
-            if client is None and cluster:
-                client = stack.enter_context(open_client(cfg, echo=say))
+        with client_or_cluster(cfg, client, cluster, echo=say) as dask:
             return gather(
                 store,
                 mine,
                 rules,
                 wanted,
                 window=cfg.analysis.window,
-                client=client,
+                client=dask,
                 say=say,
                 boot=boot,
                 fss_variants=leaders,

@@ -21,19 +21,12 @@ import xarray as xr
 
 from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import (
-    Bootstrap,
-    CellAnalysis,
-    finish_cells,
-    plan_cells,
-    plan_queries,
-)
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, plan_cells
 from cascadesweep.analysis.run_stats import RunStats
-from cascadesweep.analysis.selection import Selection
 from cascadesweep.catalogue import stack_runs
-from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
+from cascadesweep.choices import Selection
+from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats, finish_planned
 from cascadesweep.jobs.views import RunsView
-from cascadesweep.messages import with_progress
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -99,21 +92,9 @@ def _fss_cells(
                 f"L={sorted(int(x) for x in sizes)}"
             )
             plans.extend(plan_cells(of_rule, [rule], [eta]))
-    answers = collection.answer(plan_queries(plans))
     windows = [w for w in described if w.get("variant") == variant]
-    return [
-        cell
-        for plan in with_progress(plans, f"cells {variant} {sel.value}", unit="cell")
-        for cell in finish_cells(
-            [plan],
-            answers,
-            variant=variant,
-            selection=sel,
-            windows=windows,
-            boot=boot,
-            definition=definition,
-        )
-    ]
+    desc = f"cells {variant} {sel.value}"
+    return finish_planned(collection, plans, desc, variant, sel, windows, boot, definition)
 
 
 def gather(

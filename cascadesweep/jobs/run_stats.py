@@ -20,6 +20,13 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
+from cascadesweep.analysis.finite_size import (
+    Bootstrap,
+    CellAnalysis,
+    CellPlan,
+    finish_cells,
+    plan_queries,
+)
 from cascadesweep.analysis.run_stats import (
     RunAnswer,
     RunQuery,
@@ -35,7 +42,13 @@ if TYPE_CHECKING:
 
     from cascadesweep.storage.store import RunStore
 
-__all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
+__all__ = [
+    "StatsCollection",
+    "collect_run_stats",
+    "finish_planned",
+    "prune_cache",
+    "run_stats_task",
+]
 
 
 def run_stats_task(
@@ -201,3 +214,36 @@ def collect_run_stats(
             bar.update(1)
     compact = [st for k in keys for st in done[k].values()]
     return StatsCollection(compact, futures, client)
+
+
+def finish_planned(
+    collection: StatsCollection,
+    plans: Sequence[CellPlan],
+    desc: str,
+    variant: str | None,
+    selection: Selection,
+    windows: Sequence[Mapping[str, Any]],
+    boot: Bootstrap,
+    definition: AvalancheDefinition | None,
+) -> list[CellAnalysis]:
+    """The planned cells analysed: their queries answered where the full statistics are
+    (which are then released), each cell finished from its answers (progress bar ``desc``).
+
+    ``variant``, ``selection``, ``windows``, ``boot`` and ``definition`` are those of
+    :func:`~cascadesweep.analysis.finite_size.finish_cells`.
+    """
+    answers = collection.answer(plan_queries(plans))
+    collection.release()
+    return [
+        cell
+        for plan in with_progress(plans, desc, unit="cell")
+        for cell in finish_cells(
+            [plan],
+            answers,
+            variant=variant,
+            selection=selection,
+            windows=windows,
+            boot=boot,
+            definition=definition,
+        )
+    ]

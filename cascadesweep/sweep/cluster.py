@@ -235,6 +235,22 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
             quiet.setLevel(level)
 
 
+@contextlib.contextmanager
+def client_or_cluster(
+    cfg: SweepConfig,
+    client: Client | None,
+    cluster: bool,
+    echo: Callable[[str], None] | None = None,
+) -> Iterator[Client | None]:
+    """``client`` when given; else, with ``cluster``, the sweep's own (:func:`open_client`,
+    closed on exit); else ``None``: the work runs in this process."""
+    if client is not None or not cluster:
+        yield client
+    else:
+        with open_client(cfg, echo=echo) as opened:
+            yield opened
+
+
 # -- batch jobs that leave ----------------------------------------------------------------
 
 
