@@ -532,9 +532,7 @@ def aggregate_catalogue(
     variant: str | None = None,
     selection: Selection | str = Selection.ALL,
     window: int | str | None = None,
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
+    boot: Bootstrap = Bootstrap(),
 ) -> list[CellAnalysis]:
     """Analyse every (eta, rule) of a concatenated catalogue across its system sizes.
 
@@ -558,8 +556,8 @@ def aggregate_catalogue(
     selection, window
         Which avalanches count (:func:`cascadesweep.analysis.selection.select`);
         the automatic window is chosen per (variant, L, eta, rule).
-    n_boot, collapse_boot, seed
-        See :func:`finish_cells`.
+    boot
+        The bootstraps' sizes and seed (:func:`finish_cells`).
     """
     missing = [
         n
@@ -599,5 +597,5 @@ def aggregate_catalogue(
         variant=variant,
         selection=sel_kind,
         windows=windows,
-        boot=Bootstrap(n_boot, collapse_boot, seed),
+        boot=boot,
     )

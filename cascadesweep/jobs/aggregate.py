@@ -364,9 +364,7 @@ def _aggregate_catalogue(
             variant=variant,
             selection=sel,
             window=win,
-            n_boot=boot.n_boot,
-            collapse_boot=boot.collapse_boot,
-            seed=boot.seed,
+            boot=boot,
         )
         out.append((variant, found))
     return out, n_runs

@@ -53,7 +53,7 @@ from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
-from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
+from cascadesweep.jobs.report_stats import SelectionData, StatsRequest, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
 from cascadesweep.jobs.views import RunsView
@@ -572,20 +572,12 @@ def _gather_selections(
     wanted = {name: list(leaders) for name in chosen}
     if "standard" in present:
         wanted.setdefault(Selection.ALL, []).append("standard")
+    request = StatsRequest(
+        wanted, fss_variants=leaders, window=cfg.analysis.window, boot=boot, definition=definition
+    )
     try:
         with client_or_cluster(cfg, client, cluster, echo=say) as dask:
-            return gather(
-                store,
-                mine,
-                rules,
-                wanted,
-                window=cfg.analysis.window,
-                client=dask,
-                say=say,
-                boot=boot,
-                fss_variants=leaders,
-                definition=definition,
-            )
+            return gather(store, mine, rules, request, client=dask, say=say)
     except NoSummaryHistograms as exc:
         raise StoreError(
             f"{exc}: the report needs them for selection {', '.join(chosen)}; "

@@ -31,7 +31,7 @@ from cascadesweep.jobs.views import RunsView
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
+__all__ = ["MIN_SIZES_FSS", "SelectionData", "StatsRequest", "gather", "load_runs"]
 
 #: A cell is analysed across sizes when it holds at least this many.
 MIN_SIZES_FSS = 3
@@ -57,6 +57,32 @@ class SelectionData:
             and (eta is None or st.eta == eta)
             and (rule is None or st.rule == rule)
         ]
+
+
+@dataclass(frozen=True)
+class StatsRequest:
+    """What a report draws from the runs' statistics.
+
+    Attributes
+    ----------
+    wanted
+        Selection -> the variants it is computed for.
+    fss_variants
+        Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes are
+        analysed across sizes.
+    window
+        The selections' window.
+    boot
+        Bootstrap sizes and seed of the cells.
+    definition
+        What counts as one avalanche (default: the kernel's).
+    """
+
+    wanted: Mapping[Selection, Sequence[str]]
+    fss_variants: Sequence[str]
+    window: int | str | None
+    boot: Bootstrap
+    definition: AvalancheDefinition | None = None
 
 
 def load_runs(store: RunsView, keys: Iterable[str]) -> xr.Dataset:
@@ -101,14 +127,10 @@ def gather(
     store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
-    wanted: Mapping[Selection, Sequence[str]],
+    request: StatsRequest,
     *,
-    window: int | str | None,
     client: Client | None,
     say: Callable[[str], None],
-    boot: Bootstrap,
-    fss_variants: Sequence[str],
-    definition: AvalancheDefinition | None = None,
 ) -> dict[str, SelectionData]:
     """Per selection, the statistics of the variants it is wanted for, and their cells.
 
@@ -119,21 +141,17 @@ def gather(
         the runs to report (run key -> marker summary).
     rules
         Threshold-rule labels.
-    wanted
-        Selection -> the variants it is computed for.
-    window, client
-        The selections' window; the Dask client whose workers compute the
-        statistics (None: this process, one run at a time).
-    boot
-        Bootstrap sizes and seed of the cells.
-    fss_variants
-        Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes
-        are analysed across sizes.
-    definition
-        What counts as one avalanche (default: the kernel's).
+    request
+        The selections and variants wanted, and how their cells are analysed.
+    client
+        The Dask client whose workers compute the statistics (None: this
+        process, one run at a time).
+    say
+        Progress notes.
     """
+    window, boot, definition = request.window, request.boot, request.definition
     out: dict[str, SelectionData] = {}
-    for sel, variants in wanted.items():
+    for sel, variants in request.wanted.items():
         data = out.setdefault(sel.value, SelectionData(sel.value))
         for variant in variants:
             mine = {k: s for k, s in summaries.items() if str(s.get("variant", "")) == variant}
@@ -161,7 +179,7 @@ def gather(
                 store.url, store.storage_options, keys_rules, sel, windows, client, definition
             )
             data.stats.extend(collection.compact)
-            if variant in fss_variants:
+            if variant in request.fss_variants:
                 data.cells.extend(
                     _fss_cells(collection, rules, variant, sel, described, boot, definition, say)
                 )
