@@ -105,7 +105,8 @@ def _fss_cells(
     definition: AvalancheDefinition | None,
     say: Callable[[str], None],
 ) -> list[CellAnalysis]:
-    """The (eta, rule) cells of one variant with >= :data:`MIN_SIZES_FSS` sizes, analysed."""
+    """The (eta, rule) cells of one variant with >= :data:`MIN_SIZES_FSS` sizes, analysed
+    (:func:`~cascadesweep.jobs.run_stats.finish_planned`: the full statistics released after)."""
     plans = []
     for rule in rules:
         of_rule = [st for st in collection.compact if st.rule == rule and st.n > 0]
