@@ -34,7 +34,6 @@ leaves the files written.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import tempfile
@@ -57,6 +56,8 @@ from cascadesweep.locations import is_url
 from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import SweepConfig
 
@@ -363,9 +364,7 @@ def _aggregate_catalogue(
             variant=variant,
             selection=sel,
             window=win,
-            n_boot=boot.n_boot,
-            collapse_boot=boot.collapse_boot,
-            seed=boot.seed,
+            boot=boot,
         )
         out.append((variant, found))
     return out, n_runs
@@ -380,7 +379,7 @@ def _variants_cells(
     boot: Bootstrap,
     *,
     method: str,
-    client: Any,
+    client: Client | None,
     cluster: bool | None,
     say: Echo,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
@@ -390,17 +389,15 @@ def _variants_cells(
     if method == "stats":
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
-        from cascadesweep.sweep.cluster import open_client
+        from cascadesweep.sweep.cluster import client_or_cluster
         from cascadesweep.sweep.settings import ClusterKind
 
         if cluster is None:
             cluster = cfg.cluster.kind is not ClusterKind.LOCAL
         try:
-            with contextlib.ExitStack() as stack:
-                if client is None and cluster:
-                    client = stack.enter_context(open_client(cfg, echo=say))
+            with client_or_cluster(cfg, client, cluster, echo=say) as dask:
                 return aggregate_store(
-                    cfg, store, rules, sel, win, client, say, boot=boot, definition=definition
+                    cfg, store, rules, sel, win, dask, say, boot=boot, definition=definition
                 )
         except NoSummaryHistograms as exc:
             if not definition.is_default:
@@ -420,7 +417,7 @@ def run_aggregate(
     selection: str | None = None,
     window: int | str | None = None,
     method: str = "stats",
-    client: Any = None,
+    client: Client | None = None,
     cluster: bool | None = False,
 ) -> AggregateReport:
     """The ``cascadesweep aggregate`` job for a loaded sweep config (see the module docstring).

@@ -32,7 +32,6 @@ cache is the only thing written to the store; nothing goes to MLflow.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -54,13 +53,15 @@ from cascadesweep.choices import Selection
 from cascadesweep.credentials import redact
 from cascadesweep.errors import CascadesweepError, InputError, StoreError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
-from cascadesweep.jobs.report_stats import SelectionData, gather, load_runs
+from cascadesweep.jobs.report_stats import SelectionData, StatsRequest, gather, load_runs
 from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
 from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
 
 if TYPE_CHECKING:
+    from distributed import Client
+
     from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.sweep.config import SweepConfig
 
@@ -558,35 +559,25 @@ def _gather_selections(
     boot: Bootstrap,
     *,
     definition: AvalancheDefinition,
-    client: Any,
+    client: Client | None,
     cluster: bool,
     say: Echo,
 ) -> dict[str, SelectionData]:
     """Per-run statistics of every selection the sections draw, on ``client`` or the cluster."""
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
-    from cascadesweep.sweep.cluster import open_client
+    from cascadesweep.sweep.cluster import client_or_cluster
 
     present = {str(s.get("variant", "")) for s in mine.values()}
     leaders = [v for v in LEADER_VARIANTS if v in present]
     wanted = {name: list(leaders) for name in chosen}
     if "standard" in present:
         wanted.setdefault(Selection.ALL, []).append("standard")
+    request = StatsRequest(
+        wanted, fss_variants=leaders, window=cfg.analysis.window, boot=boot, definition=definition
+    )
     try:
-        with contextlib.ExitStack() as stack:
-            if client is None and cluster:
-                client = stack.enter_context(open_client(cfg, echo=say))
-            return gather(
-                store,
-                mine,
-                rules,
-                wanted,
-                window=cfg.analysis.window,
-                client=client,
-                say=say,
-                boot=boot,
-                fss_variants=leaders,
-                definition=definition,
-            )
+        with client_or_cluster(cfg, client, cluster, echo=say) as dask:
+            return gather(store, mine, rules, request, client=dask, say=say)
     except NoSummaryHistograms as exc:
         raise StoreError(
             f"{exc}: the report needs them for selection {', '.join(chosen)}; "
@@ -660,7 +651,7 @@ def build_report(
     selections: Sequence[str] | None = None,
     overwrite: bool = False,
     keys: Iterable[str] | None = None,
-    client: Any = None,
+    client: Client | None = None,
     cluster: bool | None = False,
 ) -> ReportResult:
     """Regenerate every figure the sweep's store allows and the Markdown summary.

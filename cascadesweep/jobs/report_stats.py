@@ -15,27 +15,23 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import xarray as xr
 
 from cascadesweep.analysis.cell_stats import selection_windows
 from cascadesweep.analysis.definitions import AvalancheDefinition
-from cascadesweep.analysis.finite_size import (
-    Bootstrap,
-    CellAnalysis,
-    finish_cells,
-    plan_cells,
-    plan_queries,
-)
+from cascadesweep.analysis.finite_size import Bootstrap, CellAnalysis, plan_cells
 from cascadesweep.analysis.run_stats import RunStats
-from cascadesweep.analysis.selection import Selection
 from cascadesweep.catalogue import stack_runs
-from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats
+from cascadesweep.choices import Selection
+from cascadesweep.jobs.run_stats import StatsCollection, collect_run_stats, finish_planned
 from cascadesweep.jobs.views import RunsView
-from cascadesweep.messages import with_progress
 
-__all__ = ["MIN_SIZES_FSS", "SelectionData", "gather", "load_runs"]
+if TYPE_CHECKING:
+    from distributed import Client
+
+__all__ = ["MIN_SIZES_FSS", "SelectionData", "StatsRequest", "gather", "load_runs"]
 
 #: A cell is analysed across sizes when it holds at least this many.
 MIN_SIZES_FSS = 3
@@ -63,6 +59,32 @@ class SelectionData:
         ]
 
 
+@dataclass(frozen=True)
+class StatsRequest:
+    """What a report draws from the runs' statistics.
+
+    Attributes
+    ----------
+    wanted
+        Selection -> the variants it is computed for.
+    fss_variants
+        Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes are
+        analysed across sizes.
+    window
+        The selections' window.
+    boot
+        Bootstrap sizes and seed of the cells.
+    definition
+        What counts as one avalanche (default: the kernel's).
+    """
+
+    wanted: Mapping[Selection, Sequence[str]]
+    fss_variants: Sequence[str]
+    window: int | str | None
+    boot: Bootstrap
+    definition: AvalancheDefinition | None = None
+
+
 def load_runs(store: RunsView, keys: Iterable[str]) -> xr.Dataset:
     """The stacked per-run variables (:func:`~cascadesweep.catalogue.stack_runs`), one run at
     a time in memory and only its per-run variables kept."""
@@ -83,7 +105,8 @@ def _fss_cells(
     definition: AvalancheDefinition | None,
     say: Callable[[str], None],
 ) -> list[CellAnalysis]:
-    """The (eta, rule) cells of one variant with >= :data:`MIN_SIZES_FSS` sizes, analysed."""
+    """The (eta, rule) cells of one variant with >= :data:`MIN_SIZES_FSS` sizes, analysed
+    (:func:`~cascadesweep.jobs.run_stats.finish_planned`: the full statistics released after)."""
     plans = []
     for rule in rules:
         of_rule = [st for st in collection.compact if st.rule == rule and st.n > 0]
@@ -96,35 +119,19 @@ def _fss_cells(
                 f"L={sorted(int(x) for x in sizes)}"
             )
             plans.extend(plan_cells(of_rule, [rule], [eta]))
-    answers = collection.answer(plan_queries(plans))
     windows = [w for w in described if w.get("variant") == variant]
-    return [
-        cell
-        for plan in with_progress(plans, f"cells {variant} {sel.value}", unit="cell")
-        for cell in finish_cells(
-            [plan],
-            answers,
-            variant=variant,
-            selection=sel,
-            windows=windows,
-            boot=boot,
-            definition=definition,
-        )
-    ]
+    desc = f"cells {variant} {sel.value}"
+    return finish_planned(collection, plans, desc, variant, sel, windows, boot, definition)
 
 
 def gather(
     store: RunsView,
     summaries: Mapping[str, Mapping[str, Any]],
     rules: Sequence[str],
-    wanted: Mapping[Selection, Sequence[str]],
+    request: StatsRequest,
     *,
-    window: int | str | None,
-    client: Any,
+    client: Client | None,
     say: Callable[[str], None],
-    boot: Bootstrap,
-    fss_variants: Sequence[str],
-    definition: AvalancheDefinition | None = None,
 ) -> dict[str, SelectionData]:
     """Per selection, the statistics of the variants it is wanted for, and their cells.
 
@@ -135,21 +142,17 @@ def gather(
         the runs to report (run key -> marker summary).
     rules
         Threshold-rule labels.
-    wanted
-        Selection -> the variants it is computed for.
-    window, client
-        The selections' window; the Dask client whose workers compute the
-        statistics (None: this process, one run at a time).
-    boot
-        Bootstrap sizes and seed of the cells.
-    fss_variants
-        Variants whose (eta, rule) cells with >= :data:`MIN_SIZES_FSS` sizes
-        are analysed across sizes.
-    definition
-        What counts as one avalanche (default: the kernel's).
+    request
+        The selections and variants wanted, and how their cells are analysed.
+    client
+        The Dask client whose workers compute the statistics (None: this
+        process, one run at a time).
+    say
+        Progress notes.
     """
+    window, boot, definition = request.window, request.boot, request.definition
     out: dict[str, SelectionData] = {}
-    for sel, variants in wanted.items():
+    for sel, variants in request.wanted.items():
         data = out.setdefault(sel.value, SelectionData(sel.value))
         for variant in variants:
             mine = {k: s for k, s in summaries.items() if str(s.get("variant", "")) == variant}
@@ -177,7 +180,7 @@ def gather(
                 store.url, store.storage_options, keys_rules, sel, windows, client, definition
             )
             data.stats.extend(collection.compact)
-            if variant in fss_variants:
+            if variant in request.fss_variants:
                 data.cells.extend(
                     _fss_cells(collection, rules, variant, sel, described, boot, definition, say)
                 )

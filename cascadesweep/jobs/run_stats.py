@@ -20,6 +20,13 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cascadesweep.analysis.definitions import AvalancheDefinition
+from cascadesweep.analysis.finite_size import (
+    Bootstrap,
+    CellAnalysis,
+    CellPlan,
+    finish_cells,
+    plan_queries,
+)
 from cascadesweep.analysis.run_stats import (
     RunAnswer,
     RunQuery,
@@ -31,9 +38,17 @@ from cascadesweep.choices import Selection
 from cascadesweep.messages import progress_bar, with_progress
 
 if TYPE_CHECKING:
-    from cascadesweep.sweep.store import RunStore
+    from distributed import Client
 
-__all__ = ["StatsCollection", "collect_run_stats", "prune_cache", "run_stats_task"]
+    from cascadesweep.storage.store import RunStore
+
+__all__ = [
+    "StatsCollection",
+    "collect_run_stats",
+    "finish_planned",
+    "prune_cache",
+    "run_stats_task",
+]
 
 
 def run_stats_task(
@@ -110,7 +125,7 @@ def _answer(stats: dict[str, RunStats], queries: Mapping[str, RunQuery]) -> dict
 class StatsCollection:
     """The compact statistics of a sweep's runs and the means to query the full ones."""
 
-    def __init__(self, compact: list[RunStats], held: dict[str, Any], client: Any = None):
+    def __init__(self, compact: list[RunStats], held: dict[str, Any], client: Client | None = None):
         self.compact = compact
         # run key -> the future of its full statistics (client), or the arguments that read
         # them back from the cache (in process: one run's full statistics at a time)
@@ -153,7 +168,7 @@ def collect_run_stats(
     keys_rules: Mapping[str, Sequence[str]],
     selection: Selection,
     windows: Mapping[tuple[str, str], int | None],
-    client: Any = None,
+    client: Client | None = None,
     definition: AvalancheDefinition | None = None,
 ) -> StatsCollection:
     """Compute (or read back) every run's statistics, one task per run.
@@ -199,3 +214,36 @@ def collect_run_stats(
             bar.update(1)
     compact = [st for k in keys for st in done[k].values()]
     return StatsCollection(compact, futures, client)
+
+
+def finish_planned(
+    collection: StatsCollection,
+    plans: Sequence[CellPlan],
+    desc: str,
+    variant: str | None,
+    selection: Selection,
+    windows: Sequence[Mapping[str, Any]],
+    boot: Bootstrap,
+    definition: AvalancheDefinition | None,
+) -> list[CellAnalysis]:
+    """The planned cells analysed: their queries answered where the full statistics are
+    (which are then released), each cell finished from its answers (progress bar ``desc``).
+
+    ``variant``, ``selection``, ``windows``, ``boot`` and ``definition`` are those of
+    :func:`~cascadesweep.analysis.finite_size.finish_cells`.
+    """
+    answers = collection.answer(plan_queries(plans))
+    collection.release()
+    return [
+        cell
+        for plan in with_progress(plans, desc, unit="cell")
+        for cell in finish_cells(
+            [plan],
+            answers,
+            variant=variant,
+            selection=selection,
+            windows=windows,
+            boot=boot,
+            definition=definition,
+        )
+    ]

@@ -32,12 +32,15 @@ import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
 from cascadesweep.errors import InputError
 from cascadesweep.sweep.config import SweepConfig
 from cascadesweep.sweep.settings import ClusterKind, ClusterSettings
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 #: Interface every locally started Dask process binds to.
 LOOPBACK = "127.0.0.1"
@@ -176,7 +179,7 @@ def local_cluster(workers: int) -> Any:
 
 
 @contextlib.contextmanager
-def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Any]:
+def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Client]:
     """A :class:`distributed.Client` for the sweep's cluster; the cluster closes on exit.
 
     The Dask dashboard address is printed through ``echo``.
@@ -230,6 +233,22 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
                     cluster.close(timeout=10)
         finally:
             quiet.setLevel(level)
+
+
+@contextlib.contextmanager
+def client_or_cluster(
+    cfg: SweepConfig,
+    client: Client | None,
+    cluster: bool,
+    echo: Callable[[str], None] | None = None,
+) -> Iterator[Client | None]:
+    """``client`` when given; else, with ``cluster``, the sweep's own (:func:`open_client`,
+    closed on exit); else ``None``: the work runs in this process."""
+    if client is not None or not cluster:
+        yield client
+    else:
+        with open_client(cfg, echo=echo) as opened:
+            yield opened
 
 
 # -- batch jobs that leave ----------------------------------------------------------------
