@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import importlib
-import subprocess
-import sys
 
 import pytest
+from process_helpers import run_python
 
 import cascadesweep.analysis as analysis
 
@@ -33,5 +32,4 @@ def test_a_dask_worker_reading_summaries_imports_no_fit():
         "       'cascadesweep.analysis.moments', 'matplotlib', 'mlflow') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    run_python(code)

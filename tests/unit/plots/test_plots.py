@@ -7,13 +7,12 @@ known exponents; the plots are checked through the artists they create.
 from __future__ import annotations
 
 import io
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from matplotlib.container import ErrorbarContainer
 from matplotlib.figure import Figure
+from process_helpers import run_python
 from tracks_helpers import planted_leader_group
 
 from cascadesweep.analysis.collapse import collapse_ccdfs
@@ -265,5 +264,4 @@ def test_plotting_never_imports_pyplot():
         "import io; fig.savefig(io.BytesIO(), format='png')\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    run_python(code)
