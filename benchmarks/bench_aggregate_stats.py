@@ -95,6 +95,7 @@ def _child(args: argparse.Namespace) -> None:
     """One measurement, in a fresh process: print wall time and memory as JSON."""
     from distributed import Client
 
+    from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.aggregate import run_aggregate
     from cascadesweep.sweep.config import load_sweep
 
@@ -103,7 +104,7 @@ def _child(args: argparse.Namespace) -> None:
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
     report = run_aggregate(
-        cfg, n_boot=args.n_boot, collapse_boot=args.collapse_boot, track=False,
+        cfg, boot=Bootstrap(args.n_boot, args.collapse_boot), track=False,
         method="catalogue" if args.child == "catalogue" else "stats",
         client=None if args.child == "catalogue" else client,
     )  # fmt: skip

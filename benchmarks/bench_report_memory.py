@@ -85,6 +85,7 @@ def _build(store: Path, runs: int, avalanches: int) -> Path:
 def _child(mode: str, config: str, out: str) -> None:
     import json as _json
 
+    from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.report import build_report
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import load_sweep
@@ -101,8 +102,8 @@ def _child(mode: str, config: str, out: str) -> None:
         n = int(av.sizes["avalanche"])
     else:
         res = build_report(
-            cfg, out, keys=keys, selections=["all", "induced"], overwrite=True, n_boot=50,
-            collapse_boot=5,
+            cfg, out, keys=keys, selections=["all", "induced"], overwrite=True,
+            boot=Bootstrap(n_boot=50, collapse_boot=5),
         )  # fmt: skip
         n = sum(r["n_avalanches"] for r in res.numbers["finite_size_scaling"])
     wall = time.perf_counter() - t0

@@ -52,6 +52,7 @@ def scaling_aggregate(
     Per-run statistics are computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.
     """
+    from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.aggregate import run_aggregate
     from cascadesweep.sweep.config import load_sweep
 
@@ -68,9 +69,7 @@ def scaling_aggregate(
     )
     report = run_aggregate(
         cfg,
-        n_boot=n_boot,
-        collapse_boot=collapse_boot,
-        seed=seed,
+        boot=Bootstrap(n_boot, collapse_boot, seed),
         echo=note,  # lines above the progress bars
         method="catalogue" if catalogue else "stats",
         cluster=True if scheduler is not None or workers is not None else None,

@@ -52,6 +52,7 @@ def paper_report(
     `aggregate` caches them: computed on the sweep's Dask cluster when it names a scheduler or
     batch system, or with --scheduler / --workers; else in this process, one run at a time.
     """
+    from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.report import build_report
     from cascadesweep.preflight import check_output_location
     from cascadesweep.sweep.config import load_sweep
@@ -68,9 +69,7 @@ def paper_report(
     result = build_report(
         cfg,
         out,
-        n_boot=n_boot,
-        collapse_boot=collapse_boot,
-        seed=seed,
+        boot=Bootstrap(n_boot, collapse_boot, seed),
         echo=note,  # lines above the progress bars
         selections=[s.value for s in selection] or None,
         overwrite=overwrite,

@@ -409,9 +409,7 @@ def _variants_cells(
 def run_aggregate(
     cfg: SweepConfig,
     *,
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
+    boot: Bootstrap = Bootstrap(),
     track: bool | None = None,
     echo: Echo | None = None,
     selection: str | None = None,
@@ -426,8 +424,10 @@ def run_aggregate(
     ----------
     cfg
         A :class:`cascadesweep.sweep.config.SweepConfig`.
-    n_boot, collapse_boot, seed
-        Bootstrap sizes and seed.
+    boot
+        The bootstraps of every cell's fits (replicates of the moments and
+        ``<s>(t)``, of each collapse, and their seed;
+        :class:`~cascadesweep.analysis.finite_size.Bootstrap`).
     track
         Log to MLflow (default: the sweep's ``tracking.enabled``).
     echo
@@ -456,7 +456,6 @@ def run_aggregate(
     sel = parse_selection(selection if selection is not None else cfg.analysis.selection)
     win = window if window is not None else cfg.analysis.window
     definition = cfg.analysis.definition
-    boot = Bootstrap(n_boot, collapse_boot, seed)
     if method not in ("stats", "catalogue"):
         raise InputError(f"method must be 'stats' or 'catalogue', got {method!r}")
     if method == "catalogue" and not definition.is_default:

@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from cascadesweep.analysis.convergence import convergence_rows, exponent_convergence_stats
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.jobs.report_stats import SelectionData
 from cascadesweep.messages import with_progress
 
@@ -37,15 +38,15 @@ def convergence_section(
     save: Callable[[Any, str], str],
     lines: list[str],
     *,
-    n_boot: int,
-    seed: int,
+    boot: Bootstrap,
     echo: Callable[[str], None],
 ) -> list[dict[str, Any]]:
     """Append the section to ``lines``; return its rows (for summary.json).
 
     ``by_selection`` maps a selection to its finite-size cells and per-run
     statistics (:class:`~cascadesweep.jobs.report_stats.SelectionData`);
-    ``save`` writes a figure under a name and returns the file to link.
+    ``save`` writes a figure under a name and returns the file to link;
+    the refits draw ``boot.n_boot`` replicates with ``boot.seed``.
     """
     from cascadesweep.plots.scaling import plot_convergence
 
@@ -59,7 +60,7 @@ def convergence_section(
                 continue
             echo(f"convergence: {variant} η={eta:g} {lab} {selection}")
             points = exponent_convergence_stats(
-                data.of(variant, eta, lab), n_boot=n_boot, seed=seed
+                data.of(variant, eta, lab), n_boot=boot.n_boot, seed=boot.seed
             )
             paper = paper_table.get((round(eta, 6), lab)) if variant == "perturbed_leader" else None
             tag = f"{variant}_eta{eta:g}_{lab}_{selection}"

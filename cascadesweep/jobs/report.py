@@ -616,8 +616,7 @@ def _model_checks(
     res: ReportResult,
     lines: list[str],
     *,
-    n_boot: int,
-    seed: int,
+    boot: Bootstrap,
     say: Echo,
 ) -> None:
     """The effective-exponent, convergence and stationarity sections, in that order."""
@@ -631,7 +630,7 @@ def _model_checks(
     if eff:
         res.numbers["effective_exponents"] = eff
     conv = convergence_section(
-        fss, LEADER_VARIANTS, PAPER_TABLE_I, save, lines, n_boot=n_boot, seed=seed, echo=say
+        fss, LEADER_VARIANTS, PAPER_TABLE_I, save, lines, boot=boot, echo=say
     )
     if conv:
         res.numbers["convergence"] = conv
@@ -644,9 +643,7 @@ def build_report(
     cfg: SweepConfig,
     out: str | Path,
     *,
-    n_boot: int = 200,
-    collapse_boot: int = 50,
-    seed: int = 0,
+    boot: Bootstrap = Bootstrap(),
     echo: Echo | None = None,
     selections: Sequence[str] | None = None,
     overwrite: bool = False,
@@ -662,8 +659,11 @@ def build_report(
         A loaded :class:`cascadesweep.sweep.config.SweepConfig`.
     out
         Output folder (created; existing report files are replaced).
-    n_boot, collapse_boot, seed
-        Bootstrap sizes (moments, collapses) and their seed.
+    boot
+        The bootstraps of the fits (replicates of the moments and ``<s>(t)``,
+        of each collapse, and their seed;
+        :class:`~cascadesweep.analysis.finite_size.Bootstrap`); the convergence
+        section uses its ``n_boot`` and ``seed``.
     echo
         Where progress notes go.
     selections
@@ -716,7 +716,6 @@ def build_report(
     res = ReportResult(out=out)
     say(f"report {cfg.name}: {len(keys)} complete runs, {n_av} avalanches")
     prune_cache(store, set(summaries), say)
-    boot = Bootstrap(n_boot, collapse_boot, seed)
     by_selection = _gather_selections(
         cfg,
         store,
@@ -737,7 +736,7 @@ def build_report(
     _distributions_section(by_selection[chosen[0].value], out, res, lines)
     fss = {sel.value: by_selection[sel.value] for sel in chosen}
     _fss_section(fss, out, res, lines)
-    _model_checks(store, mine, rules, fss, out, res, lines, n_boot=n_boot, seed=seed, say=say)
+    _model_checks(store, mine, rules, fss, out, res, lines, boot=boot, say=say)
     _order_section(runs, out, res, lines)
     _standard_section(by_selection.get("all"), out, res, lines)
     res.markdown = "\n".join(lines) + "\n"

@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from sweep_helpers import write_sweep
 
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.analysis.run_stats import STATS_VERSION
 from cascadesweep.jobs.aggregate import run_aggregate
 from cascadesweep.storage.backend import RUNS
@@ -82,7 +83,7 @@ def swept(tmp_path_factory):
 def test_stats_on_workers_equal_the_catalogue_path(swept, selection, window):
     cfg, client = swept
     cfg = cfg.with_overrides(selection=selection, window=window)
-    kw = {"n_boot": 60, "collapse_boot": 6, "seed": 3, "track": False}
+    kw = {"boot": Bootstrap(n_boot=60, collapse_boot=6, seed=3), "track": False}
     old = run_aggregate(cfg, method="catalogue", **kw)
     new = run_aggregate(cfg, method="stats", client=client, **kw)
     rows_old, rows_new = _rows(old), _rows(new)
@@ -106,7 +107,7 @@ def test_cache_is_read_back_versioned_and_never_touches_runs(swept, monkeypatch)
     cfg, client = swept
     store = RunStore(cfg.store)
     runs_before = _digests(Path(cfg.store) / RUNS)
-    kw = {"n_boot": 20, "collapse_boot": 0, "track": False}
+    kw = {"boot": Bootstrap(n_boot=20, collapse_boot=0), "track": False}
     first = _rows(run_aggregate(cfg, client=client, **kw))
     key = sorted(store.complete_keys())[0]
     entry = Path(cfg.store) / STATS / key / entry_name("c2.5", "all", None) / "zarr.json"

@@ -17,6 +17,7 @@ import pytest
 import yaml
 from synthetic_sweep import rule_samples, store_synthetic_runs
 
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.analysis.run_stats import RunStats, compute_run_stats
 from cascadesweep.analysis.synthetic import with_perturbations
 from cascadesweep.choices import Selection
@@ -71,7 +72,7 @@ def _same(a, b) -> None:
 )
 def test_statistics_path_equals_catalogue_path(sweep: Path, selection, window):
     cfg = load_sweep(sweep).with_overrides(selection=selection, window=window)
-    kw = {"n_boot": 30, "collapse_boot": 3, "seed": 1, "track": False}
+    kw = {"boot": Bootstrap(n_boot=30, collapse_boot=3, seed=1), "track": False}
     old = [c.row() for c in run_aggregate(cfg, method="catalogue", **kw).cells]
     new = [c.row() for c in run_aggregate(cfg, method="stats", cluster=False, **kw).cells]
     _same(old, new)
@@ -109,7 +110,7 @@ def test_report_numbers_equal_the_catalogue_path(sweep: Path, tmp_path: Path, se
     from cascadesweep.jobs.report import build_report
 
     cfg = load_sweep(sweep).with_overrides(selection=selection, window="auto")
-    kw = {"n_boot": 30, "collapse_boot": 3, "seed": 1}
+    kw = {"boot": Bootstrap(n_boot=30, collapse_boot=3, seed=1)}
     old = [c.row() for c in run_aggregate(cfg, method="catalogue", track=False, **kw).cells]
     keys = RunStore(cfg.store).complete_keys()
     res = build_report(cfg, tmp_path / "report", selections=[selection], keys=keys, **kw)

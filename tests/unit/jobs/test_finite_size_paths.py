@@ -41,7 +41,7 @@ def sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_catalogue_and_statistics_paths_write_the_same_table(sweep: Path):
     cfg = load_sweep(sweep)
-    kw = {"n_boot": 20, "collapse_boot": 2, "seed": 3, "track": False}
+    kw = {"boot": Bootstrap(n_boot=20, collapse_boot=2, seed=3), "track": False}
     cat = run_aggregate(cfg, method="catalogue", **kw)
     cat_csv = Path(cat.csv_path).read_bytes()
     cat_json = Path(cat.json_path).read_bytes()

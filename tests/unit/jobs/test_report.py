@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from cascadesweep.analysis.finite_size import Bootstrap
 from cascadesweep.jobs.report import PAPER_TABLE_I, build_report
 from cascadesweep.model import NoiseFloorWarning, make_params, simulate
 from cascadesweep.storage.store import RunStore
@@ -61,8 +62,7 @@ def test_report_writes_every_applicable_section(store, tmp_path):
     res = build_report(
         _cfg(store),
         tmp_path / "out",
-        n_boot=20,
-        collapse_boot=0,
+        boot=Bootstrap(n_boot=20, collapse_boot=0),
         keys=RunStore(store).complete_keys(),
         selections=["all", "induced"],
     )
