@@ -85,8 +85,9 @@ def report(seen: dict, tests: list[dict], top: int, wall: float) -> None:
     by_kind: Counter[str] = Counter()
     count: Counter[str] = Counter()
     for cmdline, cpu in seen.values():
-        by_kind[kind(cmdline)] += cpu
-        count[kind(cmdline)] += 1
+        name = kind(cmdline)
+        by_kind[name] += cpu
+        count[name] += 1
     print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs; wall {wall:.0f} s")
     print(f"CPU of every process sampled: {sum(by_kind.values()):.0f} s")
     print(f"{'CPU-s':>8} {'procs':>6}  kind")

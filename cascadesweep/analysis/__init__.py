@@ -54,12 +54,11 @@ if TYPE_CHECKING:  # the names below, imported on first use (PEP 562)
         fit_average_size,
     )
 
-#: ``moments`` (the function) is not among them: the name is the submodule
-#: :mod:`cascadesweep.analysis.moments`, which Python binds here once it is imported; the
-#: function is ``cascadesweep.analysis.distributions.moments``.
 #: Where each public name lives: the package imports a module when one of its names is first
 #: used, so that importing one analysis module (a Dask worker reading a run's summary) does not
-#: import SciPy's interpolation and every fit.
+#: import SciPy's interpolation and every fit. ``moments`` (the function) is not among them:
+#: the name is the submodule :mod:`cascadesweep.analysis.moments`, which Python binds here once
+#: it is imported; the function is ``cascadesweep.analysis.distributions.moments``.
 _LAZY = {
     "AvalancheDefinition": "cascadesweep.analysis.definitions",
     "AverageSizeResult": "cascadesweep.analysis.scaling",

@@ -390,10 +390,7 @@ def _variants_cells(
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
         from cascadesweep.sweep.cluster import client_or_cluster
-        from cascadesweep.sweep.settings import ClusterKind
 
-        if cluster is None:
-            cluster = cfg.cluster.kind is not ClusterKind.LOCAL
         try:
             with client_or_cluster(cfg, client, cluster, echo=say) as dask:
                 return aggregate_store(

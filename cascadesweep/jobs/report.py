@@ -560,7 +560,7 @@ def _gather_selections(
     *,
     definition: AvalancheDefinition,
     client: Client | None,
-    cluster: bool,
+    cluster: bool | None,
     say: Echo,
 ) -> dict[str, SelectionData]:
     """Per-run statistics of every selection the sections draw, on ``client`` or the cluster."""
@@ -693,7 +693,6 @@ def build_report(
     from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.storage.store import RunStore
-    from cascadesweep.sweep.settings import ClusterKind
 
     say = echo or (lambda _m: None)
     out = Path(out)
@@ -710,8 +709,6 @@ def build_report(
     mine = {k: summaries[k] for k in keys}
     n_av = sum(int(sum(s["n_avalanches"])) for s in mine.values())
     rules = sorted({str(r) for s in mine.values() for r in s.get("rules", [])})
-    if cluster is None:
-        cluster = cfg.cluster.kind is not ClusterKind.LOCAL
     out.mkdir(parents=True, exist_ok=True)
     res = ReportResult(out=out)
     say(f"report {cfg.name}: {len(keys)} complete runs, {n_av} avalanches")

@@ -239,11 +239,14 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
 def client_or_cluster(
     cfg: SweepConfig,
     client: Client | None,
-    cluster: bool,
+    cluster: bool | None,
     echo: Callable[[str], None] | None = None,
 ) -> Iterator[Client | None]:
     """``client`` when given; else, with ``cluster``, the sweep's own (:func:`open_client`,
-    closed on exit); else ``None``: the work runs in this process."""
+    closed on exit); else ``None``: the work runs in this process. ``cluster=None``: the
+    sweep's own when it names a scheduler or a batch system (not a local cluster)."""
+    if cluster is None:
+        cluster = cfg.cluster.kind is not ClusterKind.LOCAL
     if client is not None or not cluster:
         yield client
     else:
