@@ -97,17 +97,21 @@ def _child(args: argparse.Namespace) -> None:
 
     from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.aggregate import run_aggregate
+    from cascadesweep.sweep.cluster import Compute
     from cascadesweep.sweep.config import load_sweep
 
     cfg = load_sweep(args.config)
     client = Client(args.address, timeout="30s")
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
+    catalogue = args.child == "catalogue"
     report = run_aggregate(
-        cfg, boot=Bootstrap(args.n_boot, args.collapse_boot), track=False,
-        method="catalogue" if args.child == "catalogue" else "stats",
-        client=None if args.child == "catalogue" else client,
-    )  # fmt: skip
+        cfg,
+        boot=Bootstrap(args.n_boot, args.collapse_boot),
+        track=False,
+        method="catalogue" if catalogue else "stats",
+        compute=Compute() if catalogue else Compute(client=client),
+    )
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rows = [c.row() for c in report.cells]

@@ -33,6 +33,7 @@ from scipy.signal import convolve
 from scipy.stats import binom
 
 from cascadesweep.analysis.nullmodel import null_activity_probability, turn_probabilities
+from cascadesweep.choices import NullForm, parse_choice
 from cascadesweep.errors import InputError
 from cascadesweep.kernels.poisson_binomial import poisson_binomial_dp
 
@@ -298,7 +299,7 @@ def analyse_leadership(
     *,
     min_duration: int = 5,
     level: float = 0.99,
-    form: str = "exact",
+    form: NullForm | str = NullForm.EXACT,
     membership: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
     fdr: float | None = None,
 ) -> xr.Dataset:
@@ -334,8 +335,7 @@ def analyse_leadership(
     fewer) and, with ``fdr``, ``fdr_flag``; ``n_long_avalanches`` on
     ``threshold``.
     """
-    if form not in ("exact", "paper"):
-        raise InputError(f"form must be 'exact' or 'paper', got {form!r}")
+    form = parse_choice(NullForm, form, "form")
     if not 0.0 < level < 1.0:
         raise InputError(f"level must lie in (0, 1), got {level}")
     if min_duration < 0:
@@ -366,7 +366,7 @@ def analyse_leadership(
         for i in range(n_ind):
             if n_part[k, i] == 0 or q[k, i] <= 0:
                 continue
-            r = q[k, i] / Q[k] if form == "exact" else q[k, i]
+            r = q[k, i] / Q[k] if form is NullForm.EXACT else q[k, i]
             m, lo, hi, pmf = leadership_null(dur[long][part_long[:, i]], min(r, 1.0), level, form)
             mean[k, i], low[k, i], high[k, i] = m, lo, hi
             cdf = np.cumsum(pmf)
@@ -392,7 +392,7 @@ def analyse_leadership(
             "n_long_avalanches": ("threshold", n_long),
         },
         coords={"threshold": thr, "individual": np.arange(n_ind)},
-        attrs={"min_duration": int(min_duration), "level": float(level), "form": form},
+        attrs={"min_duration": int(min_duration), "level": float(level), "form": str(form)},
     )
     if fdr is not None:
         out["fdr_flag"] = fdr_flags(out, fdr)

@@ -28,6 +28,7 @@ the command line's parsing of thresholds is :func:`cascadesweep.cli.tracks.parse
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from collections.abc import Sequence
@@ -44,6 +45,7 @@ from cascadesweep.analysis.trajectories import (
     TrajectoryWarning,
 )
 from cascadesweep.catalogue import N_TURNING_BINS, build_catalogue, turning_bin_edges
+from cascadesweep.choices import NullForm
 from cascadesweep.errors import AnalysisError, InputError
 from cascadesweep.kernels.avalanches import (
     REC_DURATION,
@@ -114,13 +116,18 @@ class TrackSettings:
     min_speed: float | None = None
     min_duration: int = 5
     level: float = 0.99
-    null_form: str = "exact"
+    null_form: NullForm = NullForm.EXACT
     fdr: float | None = None
     min_avalanches: int = 1000
     min_fluctuation: float = 1.0
     interval: tuple[float, float] | None = None
     seed: int = 0
     trace_frames: int = 1000
+
+    def __post_init__(self) -> None:
+        # a plain string from the API: the option it names (validate() reports any other)
+        with contextlib.suppress(ValueError):
+            object.__setattr__(self, "null_form", NullForm(self.null_form))
 
     def validate(self) -> None:
         """Raise :class:`InputError` listing every bad field and value."""
@@ -146,8 +153,9 @@ class TrackSettings:
             problems.append(f"min_duration must be >= 0, got {self.min_duration}")
         if not 0 < self.level < 1:
             problems.append(f"level must lie in (0, 1), got {self.level}")
-        if self.null_form not in ("exact", "paper"):
-            problems.append(f"null_form must be 'exact' or 'paper', got {self.null_form!r}")
+        if not isinstance(self.null_form, NullForm):
+            choices = ", ".join(repr(f.value) for f in NullForm)
+            problems.append(f"null_form must be one of {choices}, got {self.null_form!r}")
         if self.fdr is not None and not 0 < self.fdr < 1:
             problems.append(f"fdr must lie in (0, 1), got {self.fdr}")
         if self.min_avalanches < 1:
@@ -164,6 +172,7 @@ class TrackSettings:
         d = asdict(self)
         d["thresholds"] = list(self.thresholds)
         d["interval"] = list(self.interval) if self.interval else None
+        d["null_form"] = str(self.null_form)
         return d
 
 

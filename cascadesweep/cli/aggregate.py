@@ -54,6 +54,7 @@ def scaling_aggregate(
     """
     from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.aggregate import run_aggregate
+    from cascadesweep.sweep.cluster import Compute
     from cascadesweep.sweep.config import load_sweep
 
     check_bootstraps(n_boot, collapse_boot)
@@ -72,7 +73,7 @@ def scaling_aggregate(
         boot=Bootstrap(n_boot, collapse_boot, seed),
         echo=note,  # lines above the progress bars
         method="catalogue" if catalogue else "stats",
-        cluster=True if scheduler is not None or workers is not None else None,
+        compute=Compute.from_options(scheduler, workers),
     )
     for line in report.lines():
         typer.echo(line)

@@ -55,6 +55,7 @@ def paper_report(
     from cascadesweep.analysis.finite_size import Bootstrap
     from cascadesweep.jobs.report import build_report
     from cascadesweep.preflight import check_output_location
+    from cascadesweep.sweep.cluster import Compute
     from cascadesweep.sweep.config import load_sweep
 
     check_bootstraps(n_boot, collapse_boot)
@@ -73,6 +74,6 @@ def paper_report(
         echo=note,  # lines above the progress bars
         selections=[s.value for s in selection] or None,
         overwrite=overwrite,
-        cluster=True if scheduler is not None or workers is not None else None,
+        compute=Compute.from_options(scheduler, workers),
     )
     typer.echo(f"{out}/summary.md: {len(result.figures)} figure files")

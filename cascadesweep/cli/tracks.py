@@ -132,7 +132,7 @@ def tracks_analyse(
         min_speed=min_speed,
         min_duration=min_duration,
         level=level,
-        null_form=null_form.value,
+        null_form=null_form,
         fdr=fdr,
         min_avalanches=min_avalanches,
         min_fluctuation=min_fluctuation,

@@ -53,11 +53,10 @@ from cascadesweep.errors import InputError
 from cascadesweep.jobs.output import atomic_path, to_jsonable, write_text
 from cascadesweep.jobs.views import RunsView, SweepView
 from cascadesweep.locations import is_url
+from cascadesweep.sweep.cluster import Compute
 from cascadesweep.sweep.plan import short_run_name
 
 if TYPE_CHECKING:
-    from distributed import Client
-
     from cascadesweep.storage.store import RunStore
     from cascadesweep.sweep.config import SweepConfig
 
@@ -379,8 +378,7 @@ def _variants_cells(
     boot: Bootstrap,
     *,
     method: str,
-    client: Client | None,
-    cluster: bool | None,
+    compute: Compute,
     say: Echo,
 ) -> tuple[list[tuple[str | None, list[CellAnalysis]]], int]:
     """Every variant's cells by ``method`` (the statistics path falls back to the catalogue
@@ -389,10 +387,9 @@ def _variants_cells(
     if method == "stats":
         from cascadesweep.analysis.cell_stats import NoSummaryHistograms
         from cascadesweep.jobs.aggregate_stats import aggregate_store
-        from cascadesweep.sweep.cluster import client_or_cluster
 
         try:
-            with client_or_cluster(cfg, client, cluster, echo=say) as dask:
+            with compute.open(cfg, echo=say) as dask:
                 return aggregate_store(
                     cfg, store, rules, sel, win, dask, say, boot=boot, definition=definition
                 )
@@ -412,8 +409,7 @@ def run_aggregate(
     selection: str | None = None,
     window: int | str | None = None,
     method: str = "stats",
-    client: Client | None = None,
-    cluster: bool | None = False,
+    compute: Compute = Compute(),
 ) -> AggregateReport:
     """The ``cascadesweep aggregate`` job for a loaded sweep config (see the module docstring).
 
@@ -436,13 +432,10 @@ def run_aggregate(
         cached in the store (:mod:`cascadesweep.jobs.aggregate_stats`), the
         client's memory independent of the number of avalanches;
         ``"catalogue"``: every avalanche loaded into the client. Same numbers.
-    client
-        A :class:`distributed.Client` whose workers compute the statistics.
-    cluster
-        Without ``client``: True opens the sweep's cluster
-        (:func:`cascadesweep.sweep.cluster.open_client`) for the statistics;
-        None opens it when the sweep names a scheduler or a batch system (not
-        for a local cluster); False computes them in this process, one run at a time.
+    compute
+        Where the per-run statistics are computed
+        (:class:`~cascadesweep.sweep.cluster.Compute`; default: in this process,
+        one run at a time).
     """
     from cascadesweep.analysis.selection import parse_selection
     from cascadesweep.storage.store import RunStore
@@ -462,7 +455,7 @@ def run_aggregate(
             "drop --catalogue to use the per-run statistics"
         )
     found_all, n_runs = _variants_cells(
-        cfg, store, rules, sel, win, boot, method=method, client=client, cluster=cluster, say=say
+        cfg, store, rules, sel, win, boot, method=method, compute=compute, say=say
     )
     cells = []
     for _variant, found in found_all:

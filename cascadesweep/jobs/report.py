@@ -58,10 +58,9 @@ from cascadesweep.jobs.run_stats import prune_cache
 from cascadesweep.jobs.stationarity import stationarity_section
 from cascadesweep.jobs.views import RunsView
 from cascadesweep.messages import with_progress
+from cascadesweep.sweep.cluster import Compute
 
 if TYPE_CHECKING:
-    from distributed import Client
-
     from cascadesweep.analysis.definitions import AvalancheDefinition
     from cascadesweep.sweep.config import SweepConfig
 
@@ -559,13 +558,11 @@ def _gather_selections(
     boot: Bootstrap,
     *,
     definition: AvalancheDefinition,
-    client: Client | None,
-    cluster: bool | None,
+    compute: Compute,
     say: Echo,
 ) -> dict[str, SelectionData]:
-    """Per-run statistics of every selection the sections draw, on ``client`` or the cluster."""
+    """Per-run statistics of every selection the sections draw, where ``compute`` says."""
     from cascadesweep.analysis.cell_stats import NoSummaryHistograms
-    from cascadesweep.sweep.cluster import client_or_cluster
 
     present = {str(s.get("variant", "")) for s in mine.values()}
     leaders = [v for v in LEADER_VARIANTS if v in present]
@@ -576,7 +573,7 @@ def _gather_selections(
         wanted, fss_variants=leaders, window=cfg.analysis.window, boot=boot, definition=definition
     )
     try:
-        with client_or_cluster(cfg, client, cluster, echo=say) as dask:
+        with compute.open(cfg, echo=say) as dask:
             return gather(store, mine, rules, request, client=dask, say=say)
     except NoSummaryHistograms as exc:
         raise StoreError(
@@ -648,8 +645,7 @@ def build_report(
     selections: Sequence[str] | None = None,
     overwrite: bool = False,
     keys: Iterable[str] | None = None,
-    client: Client | None = None,
-    cluster: bool | None = False,
+    compute: Compute = Compute(),
 ) -> ReportResult:
     """Regenerate every figure the sweep's store allows and the Markdown summary.
 
@@ -675,12 +671,10 @@ def build_report(
     keys
         The runs to report (default: the complete runs the sweep file plans;
         a store shared by several sweep files holds others too).
-    client, cluster
-        Where the per-run statistics are computed, as in
-        :func:`cascadesweep.jobs.aggregate.run_aggregate`: a
-        :class:`distributed.Client`; else True opens the sweep's cluster, None
-        opens it when the sweep names a scheduler or a batch system, False
-        (default) computes them in this process, one run at a time.
+    compute
+        Where the per-run statistics are computed
+        (:class:`~cascadesweep.sweep.cluster.Compute`; default: in this process,
+        one run at a time).
 
     Raises
     ------
@@ -721,8 +715,7 @@ def build_report(
         chosen,
         boot,
         definition=definition,
-        client=client,
-        cluster=cluster,
+        compute=compute,
         say=say,
     )
     runs = load_runs(store, keys)

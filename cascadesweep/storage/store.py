@@ -119,7 +119,10 @@ class RunStore:
         """Whether the store is a local directory."""
         return self.backend.is_local
 
-    def _local(self) -> LocalBackend:
+    @property
+    def local_backend(self) -> LocalBackend:
+        """The backend of a local store: its directory ``root`` and, beside it, ``work_dir``
+        with ``writes/`` in progress and ``leases/`` (not in the hierarchy)."""
         if not isinstance(self.backend, LocalBackend):
             raise AttributeError(f"{self!r} is not a local store: it has no directory")
         return self.backend
@@ -127,20 +130,7 @@ class RunStore:
     @property
     def root(self) -> Path:
         """The directory of a local store."""
-        return self._local().root
-
-    @property
-    def work_dir(self) -> Path:
-        """Beside a local store: ``writes/`` in progress and ``leases/`` (not in the hierarchy)."""
-        return self._local().work_dir
-
-    @property
-    def writes_dir(self) -> Path:
-        return self._local().writes_dir
-
-    @property
-    def leases_dir(self) -> Path:
-        return self._local().leases_dir
+        return self.local_backend.root
 
     def children(self, *parts: str) -> list[str]:
         """The folders under a node of the store (``children("complete")``), sorted and fresh."""

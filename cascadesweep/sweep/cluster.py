@@ -32,6 +32,8 @@ import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 from urllib.parse import urlsplit
 
@@ -235,23 +237,48 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
             quiet.setLevel(level)
 
 
-@contextlib.contextmanager
-def client_or_cluster(
-    cfg: SweepConfig,
-    client: Client | None,
-    cluster: bool | None,
-    echo: Callable[[str], None] | None = None,
-) -> Iterator[Client | None]:
-    """``client`` when given; else, with ``cluster``, the sweep's own (:func:`open_client`,
-    closed on exit); else ``None``: the work runs in this process. ``cluster=None``: the
-    sweep's own when it names a scheduler or a batch system (not a local cluster)."""
-    if cluster is None:
-        cluster = cfg.cluster.kind is not ClusterKind.LOCAL
-    if client is not None or not cluster:
-        yield client
-    else:
-        with open_client(cfg, echo=echo) as opened:
-            yield opened
+class Where(StrEnum):
+    """Where a job computes per-run work without a client of its own."""
+
+    HERE = "here"  #: in this process, one run at a time
+    CLUSTER = "cluster"  #: the sweep's own cluster, opened for the job and closed after it
+    AUTO = "auto"  #: the sweep's own when it names a scheduler or a batch system, else here
+
+
+@dataclass(frozen=True)
+class Compute:
+    """Where ``aggregate`` and ``report`` compute the per-run statistics.
+
+    ``Compute()``: in this process; ``Compute(client=c)``: on the workers of a
+    :class:`distributed.Client` the caller holds (``where`` is then unused);
+    ``Compute(Where.CLUSTER)`` / ``Compute(Where.AUTO)``: see :class:`Where`.
+    """
+
+    where: Where = Where.HERE
+    client: Client | None = None
+
+    @classmethod
+    def from_options(cls, scheduler: str | None, workers: int | None) -> Compute:
+        """The command lines' rule: ``--scheduler`` or ``--workers`` open the sweep's cluster;
+        without them the sweep's own is used only when it is not a local one."""
+        given = scheduler is not None or workers is not None
+        return cls(Where.CLUSTER if given else Where.AUTO)
+
+    @contextlib.contextmanager
+    def open(
+        self, cfg: SweepConfig, echo: Callable[[str], None] | None = None
+    ) -> Iterator[Client | None]:
+        """The client to compute on (:func:`open_client` for ``cfg``, closed on exit), or
+        ``None``: the work runs in this process."""
+        where = self.where
+        if where is Where.AUTO:
+            local = cfg.cluster.kind is ClusterKind.LOCAL
+            where = Where.HERE if local else Where.CLUSTER
+        if self.client is not None or where is Where.HERE:
+            yield self.client
+        else:
+            with open_client(cfg, echo=echo) as opened:
+                yield opened
 
 
 # -- batch jobs that leave ----------------------------------------------------------------

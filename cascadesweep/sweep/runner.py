@@ -481,7 +481,8 @@ def remove_empty_work_dirs(store: RunStore) -> None:
     """
     if not store.local:
         return
-    for folder in (store.leases_dir, store.writes_dir, store.work_dir):
+    local = store.local_backend
+    for folder in (local.leases_dir, local.writes_dir, local.work_dir):
         try:
             folder.rmdir()  # only ever an empty folder
         except FileNotFoundError:

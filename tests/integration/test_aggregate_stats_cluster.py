@@ -27,7 +27,7 @@ from cascadesweep.analysis.run_stats import STATS_VERSION
 from cascadesweep.jobs.aggregate import run_aggregate
 from cascadesweep.storage.backend import RUNS
 from cascadesweep.storage.store import RunStore
-from cascadesweep.sweep.cluster import open_client
+from cascadesweep.sweep.cluster import Compute, open_client
 from cascadesweep.sweep.config import load_sweep
 from cascadesweep.sweep.runner import run_sweep
 from cascadesweep.sweep.stats_cache import STATS, STATS_ATTR, entry_name
@@ -85,7 +85,7 @@ def test_stats_on_workers_equal_the_catalogue_path(swept, selection, window):
     cfg = cfg.with_overrides(selection=selection, window=window)
     kw = {"boot": Bootstrap(n_boot=60, collapse_boot=6, seed=3), "track": False}
     old = run_aggregate(cfg, method="catalogue", **kw)
-    new = run_aggregate(cfg, method="stats", client=client, **kw)
+    new = run_aggregate(cfg, method="stats", compute=Compute(client=client), **kw)
     rows_old, rows_new = _rows(old), _rows(new)
     _assert_same(rows_old, rows_new)
     assert old.n_runs == new.n_runs == 9
@@ -108,7 +108,7 @@ def test_cache_is_read_back_versioned_and_never_touches_runs(swept, monkeypatch)
     store = RunStore(cfg.store)
     runs_before = _digests(Path(cfg.store) / RUNS)
     kw = {"boot": Bootstrap(n_boot=20, collapse_boot=0), "track": False}
-    first = _rows(run_aggregate(cfg, client=client, **kw))
+    first = _rows(run_aggregate(cfg, compute=Compute(client=client), **kw))
     key = sorted(store.complete_keys())[0]
     entry = Path(cfg.store) / STATS / key / entry_name("c2.5", "all", None) / "zarr.json"
     assert entry.is_file()

@@ -143,7 +143,7 @@ def test_planted_leader_is_flagged(rng: np.random.Generator):
 
 def test_bad_arguments():
     phi = np.zeros((10, 2))
-    with pytest.raises(ValueError, match="form must be 'exact' or 'paper', got 'x'"):
+    with pytest.raises(ValueError, match="form must be one of 'exact', 'paper', got 'x'"):
         analyse_leadership(phi, np.array([0.1]), [np.zeros(0)], [np.zeros(0)], form="x")
     with pytest.raises(ValueError, match=r"level must lie in \(0, 1\), got 1.5"):
         analyse_leadership(phi, np.array([0.1]), [np.zeros(0)], [np.zeros(0)], level=1.5)

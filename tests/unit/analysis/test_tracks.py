@@ -19,6 +19,7 @@ from cascadesweep.analysis.tracks import (
 )
 from cascadesweep.analysis.trajectories import TrajectoryWarning
 from cascadesweep.catalogue import validate_catalogue
+from cascadesweep.choices import NullForm
 from cascadesweep.errors import InputError
 from cascadesweep.io import make_trajectories
 from cascadesweep.jobs.track_pipeline import analyse_tracks
@@ -133,9 +134,20 @@ def test_all_nan_individual_is_named_and_left_out(rng: np.random.Generator):
 
 
 def test_settings_report_every_problem():
-    bad = TrackSettings(thresholds=(0.5, 0.2), smooth_window=4, level=2.0, min_duration=-1)
+    bad = TrackSettings(
+        thresholds=(0.5, 0.2), smooth_window=4, level=2.0, min_duration=-1, null_form="papre"
+    )
     with pytest.raises(InputError) as err:
         bad.validate()
     msg = str(err.value)
     for part in ("strictly increasing", "smooth_window", "level", "min_duration"):
         assert part in msg
+    assert "null_form must be one of 'exact', 'paper', got 'papre'" in msg
+
+
+def test_settings_take_the_null_form_by_name():
+    settings = TrackSettings(null_form="paper")  # type: ignore[arg-type]
+    assert settings.null_form is NullForm.PAPER
+    settings.validate()
+    assert settings.as_dict()["null_form"] == "paper"
+    assert type(settings.as_dict()["null_form"]) is str  # a plain JSON value for attributes

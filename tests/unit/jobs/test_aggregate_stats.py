@@ -74,12 +74,12 @@ def test_statistics_path_equals_catalogue_path(sweep: Path, selection, window):
     cfg = load_sweep(sweep).with_overrides(selection=selection, window=window)
     kw = {"boot": Bootstrap(n_boot=30, collapse_boot=3, seed=1), "track": False}
     old = [c.row() for c in run_aggregate(cfg, method="catalogue", **kw).cells]
-    new = [c.row() for c in run_aggregate(cfg, method="stats", cluster=False, **kw).cells]
+    new = [c.row() for c in run_aggregate(cfg, method="stats", **kw).cells]
     _same(old, new)
     assert all(math.isfinite(r["D"]) and r["D_err"] > 0 for r in new)
     if window == "auto":
         assert all(r["windows"] for r in new)
-    again = [c.row() for c in run_aggregate(cfg, cluster=False, **kw).cells]  # from the cache
+    again = [c.row() for c in run_aggregate(cfg, **kw).cells]  # from the cache
     _same(new, again)
 
 

@@ -45,7 +45,7 @@ def test_catalogue_and_statistics_paths_write_the_same_table(sweep: Path):
     cat = run_aggregate(cfg, method="catalogue", **kw)
     cat_csv = Path(cat.csv_path).read_bytes()
     cat_json = Path(cat.json_path).read_bytes()
-    stats = run_aggregate(cfg, method="stats", cluster=False, **kw)
+    stats = run_aggregate(cfg, method="stats", **kw)
     assert (cat.csv_path, cat.json_path) == (stats.csv_path, stats.json_path)
     assert Path(stats.csv_path).read_bytes() == cat_csv
     assert Path(stats.json_path).read_bytes() == cat_json

@@ -151,7 +151,7 @@ def test_concurrent_writers_of_one_key_leave_one_complete_group(tmp_path):
     assert not errors
     assert store.complete_keys() == {"k"} and store.verify_run("k")
     assert sorted(os.listdir(tmp_path / "s.zarr" / "runs")) == ["k", "zarr.json"]
-    assert os.listdir(store.writes_dir) == []
+    assert os.listdir(store.local_backend.writes_dir) == []
 
 
 def test_reader_never_sees_a_partial_run_while_a_writer_works(tmp_path):
@@ -210,7 +210,7 @@ def test_a_writer_killed_mid_write_leaves_only_complete_runs(tmp_path):
         assert store.verify_run(key)
         xr.testing.assert_identical(store.open_run(key), make(int(key[1:])))
     # whatever the kill left behind (a temporary, a group without marker) is not a run
-    leftovers = os.listdir(RunStore(root).writes_dir)
+    leftovers = os.listdir(RunStore(root).local_backend.writes_dir)
     assert set(store.torn_keys()) | set(complete) == set(os.listdir(root / "runs")) - {"zarr.json"}
     # re-writing every key completes the store; identical content to a clean write
     for seed in range(len(complete) + 2):
@@ -248,8 +248,8 @@ def test_store_error_on_unwritable_location(tmp_path):
 def test_clean_temporaries_removes_only_old_ones(tmp_path):
     store = RunStore(tmp_path / "s.zarr")
     store.ensure()
-    old = store.writes_dir / "k-old"
-    new = store.writes_dir / "k-new"
+    old = store.local_backend.writes_dir / "k-old"
+    new = store.local_backend.writes_dir / "k-new"
     old.mkdir()
     new.mkdir()
     os.utime(old, (time.time() - 7200, time.time() - 7200))

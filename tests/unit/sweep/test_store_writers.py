@@ -112,7 +112,7 @@ def test_racing_writer_processes_of_the_same_keys_all_verify(tmp_path):
     store = RunStore(root)
     assert store.complete_keys() == {f"k{k:03d}" for k in range(20)}
     assert all(verify_run_summary(store, k) for k in store.complete_keys())
-    assert os.listdir(store.writes_dir) == []
+    assert os.listdir(store.local_backend.writes_dir) == []
     for k in range(20):
         xr.testing.assert_equal(store.open_run(f"k{k:03d}")[["size"]], make(k)[["size"]])
 
@@ -150,17 +150,19 @@ def test_a_lease_is_exclusive_and_a_dead_holders_lease_is_taken_over(tmp_path):
     dead.wait()
     import socket
 
-    (store.leases_dir / "k").write_text(
+    (store.local_backend.leases_dir / "k").write_text(
         json.dumps({"token": "x", "host": socket.gethostname(), "pid": dead.pid})
     )
     taken = store.claim("k")
     assert taken is not None
     # and one not renewed for longer than the TTL is stale too
     taken.release()
-    (store.leases_dir / "k").write_text(json.dumps({"token": "y", "host": "elsewhere", "pid": 1}))
+    (store.local_backend.leases_dir / "k").write_text(
+        json.dumps({"token": "y", "host": "elsewhere", "pid": 1})
+    )
     assert store.claim("k", ttl_s=3600) is None
     old = 10**9
-    os.utime(store.leases_dir / "k", (old, old))
+    os.utime(store.local_backend.leases_dir / "k", (old, old))
     assert store.claim("k", ttl_s=3600) is not None
 
 
@@ -168,20 +170,22 @@ def test_clean_temporaries_removes_stale_leases_and_old_temporaries(tmp_path):
     root = tmp_path / "s.zarr"
     store = RunStore(root)
     store.ensure()
-    store.leases_dir.mkdir()
-    (store.leases_dir / "k").write_text(json.dumps({"token": "z", "host": "elsewhere", "pid": 1}))
-    os.utime(store.leases_dir / "k", (10**9, 10**9))
-    (store.writes_dir / "k-0123").mkdir()
-    os.utime(store.writes_dir / "k-0123", (10**9, 10**9))
-    (store.writes_dir / "marker-k-0456").mkdir()  # fresh: a write in progress, kept
+    store.local_backend.leases_dir.mkdir()
+    (store.local_backend.leases_dir / "k").write_text(
+        json.dumps({"token": "z", "host": "elsewhere", "pid": 1})
+    )
+    os.utime(store.local_backend.leases_dir / "k", (10**9, 10**9))
+    (store.local_backend.writes_dir / "k-0123").mkdir()
+    os.utime(store.local_backend.writes_dir / "k-0123", (10**9, 10**9))
+    (store.local_backend.writes_dir / "marker-k-0456").mkdir()  # fresh: a write in progress, kept
     # an older version's temporaries inside the store: cleaned, then the empty folder goes
     (root / ".tmp").mkdir()
     (root / ".tmp" / "zarr.json").write_text("{}")
     (root / ".tmp" / "k-old").mkdir()
     os.utime(root / ".tmp" / "k-old", (10**9, 10**9))
     assert store.clean_temporaries(older_than_s=3600) == 3
-    assert sorted(os.listdir(store.writes_dir)) == ["marker-k-0456"]
-    assert os.listdir(store.leases_dir) == []
+    assert sorted(os.listdir(store.local_backend.writes_dir)) == ["marker-k-0456"]
+    assert os.listdir(store.local_backend.leases_dir) == []
     assert not (root / ".tmp").exists()
 
 
