@@ -48,7 +48,7 @@ def open_movement_dataset(path: str | Path) -> xr.Dataset:
             )
     try:
         if p.is_dir() or p.suffix == ".zarr":
-            return xr.open_zarr(p, consolidated=None).load()
+            return xr.open_zarr(p, consolidated=None, chunks=None).load()
         with xr.open_dataset(p) as ds:
             return ds.load()
     except (OSError, ValueError, KeyError, TypeError) as exc:

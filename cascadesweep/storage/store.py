@@ -346,9 +346,12 @@ class RunStore:
     def open_group(self, key: str) -> xr.Dataset:
         """Load a run group as stored (no checks, no provenance) in the current schema.
 
-        Check the run first (:meth:`verify_run`); :meth:`open_run` does both.
+        Check the run first (:meth:`verify_run`); :meth:`open_run` does both. Read here,
+        with Zarr (no Dask): a distributed client that is the process's default is not
+        sent the read (its workers may not see this store, and a run is small).
         """
-        with xr.open_zarr(self.backend.zarr_target(key), consolidated=False, zarr_format=3) as ds:
+        target = self.backend.zarr_target(key)
+        with xr.open_zarr(target, consolidated=False, zarr_format=3, chunks=None) as ds:
             return upgrade_catalogue(ds.load())
 
     def load_catalogue(self, keys: Iterable[str] | None = None) -> tuple[xr.Dataset, xr.Dataset]:

@@ -73,7 +73,7 @@ def catalogue_problems(
 
     mem = MemoryStore({rel: cpu.Buffer.from_bytes(data) for rel, data in files.items()})
     try:
-        with xr.open_zarr(mem, consolidated=False, zarr_format=3) as opened:
+        with xr.open_zarr(mem, consolidated=False, zarr_format=3, chunks=None) as opened:
             ds = upgrade_catalogue(opened.load())
         fresh = dict(run_summary(key, ds))
     except Exception as exc:  # hostile bytes past the header checks: say what broke

@@ -41,7 +41,9 @@ def test_a_complete_sweep_leaves_no_empty_temporaries(tmp_path):
         report = run_sweep(cfg, c, progress=False, echo=lambda _m: None)
     assert len(report.computed) == 2
     store = RunStore(cfg.store)
-    assert not store.work_dir.exists(), sorted(p.name for p in store.work_dir.rglob("*"))
+    assert not store.local_backend.work_dir.exists(), sorted(
+        p.name for p in store.local_backend.work_dir.rglob("*")
+    )
     assert store.complete_keys() == set(report.computed)
 
 
@@ -51,9 +53,9 @@ def test_a_lease_held_by_another_client_keeps_the_folders(tmp_path):
     lease = store.claim("a" * 24, 60.0)  # another client computing a run now
     assert lease is not None
     remove_empty_work_dirs(store)
-    assert store.leases_dir.is_dir() and any(store.leases_dir.iterdir())
-    assert store.writes_dir.is_dir()  # not touched while a run is being computed
+    assert store.local_backend.leases_dir.is_dir() and any(store.local_backend.leases_dir.iterdir())
+    assert store.local_backend.writes_dir.is_dir()  # not touched while a run is being computed
     lease.release()
     remove_empty_work_dirs(store)
-    assert not store.work_dir.exists()
+    assert not store.local_backend.work_dir.exists()
     assert Path(store.root).is_dir()  # the store itself stays

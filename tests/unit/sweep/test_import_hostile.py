@@ -224,7 +224,7 @@ def test_one_bad_run_is_refused_by_name_and_the_other_imports(tmp_path: Path) ->
     store = RunStore(load_sweep(tmp_path / "sweep.yaml").store)
     assert store.complete_keys() == {good} and verify_run_summary(store, good)
     assert not (Path(store.url) / "runs" / bad).exists()
-    assert not any(store.writes_dir.iterdir())  # nothing half-written left behind
+    assert not any(store.local_backend.writes_dir.iterdir())  # nothing half-written left behind
 
 
 def test_the_untouched_export_imports_with_its_provenance(tmp_path: Path) -> None:

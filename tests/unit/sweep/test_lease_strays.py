@@ -14,14 +14,20 @@ def test_stray_lease_files_are_removed_and_fresh_ones_kept(tmp_path: Path) -> No
     store = RunStore(tmp_path / "s.zarr")
     store.ensure()
     old = time.time() - UNREADABLE_GRACE_S - 60
-    stray = [store.writes_dir / "lease-new-0123abcd", store.writes_dir / "lease-k-token"]
+    stray = [
+        store.local_backend.writes_dir / "lease-new-0123abcd",
+        store.local_backend.writes_dir / "lease-k-token",
+    ]
     for path in stray:
         path.write_text("{}")
         os.utime(path, (old, old))
-    fresh = store.writes_dir / "lease-new-fresh"
+    fresh = store.local_backend.writes_dir / "lease-new-fresh"
     fresh.write_text("{}")  # a lease being linked right now
-    other = store.writes_dir / "notes.txt"
+    other = store.local_backend.writes_dir / "notes.txt"
     other.write_text("not a temporary of ours")
     os.utime(other, (old, old))
     assert store.clean_temporaries(older_than_s=3600) == 2
-    assert sorted(p.name for p in store.writes_dir.iterdir()) == ["lease-new-fresh", "notes.txt"]
+    assert sorted(p.name for p in store.local_backend.writes_dir.iterdir()) == [
+        "lease-new-fresh",
+        "notes.txt",
+    ]

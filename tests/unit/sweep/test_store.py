@@ -72,6 +72,25 @@ def test_roundtrip_and_summary(store):
     assert store_run(store, "k0001", make(1, kernel_seconds=9.0)) == marker
 
 
+def test_reads_stay_in_this_process_whatever_dask_scheduler_is_the_default(store):
+    """A distributed ``Client`` made the default (a notebook's, or one a failed start left
+    behind) sets Dask's ``scheduler``; reading a run must not send work there: its workers
+    may not see the store, and a test process hung on one such read (2026-12-25)."""
+    import dask
+
+    ds = make(2)
+    store_run(store, "k0002", ds)
+
+    def elsewhere(*args, **kwargs):
+        raise AssertionError("a read was sent to the default Dask scheduler")
+
+    with dask.config.set(scheduler=elsewhere):
+        back = store.open_run("k0002")
+        avalanches, runs = store.load_catalogue()
+    xr.testing.assert_identical(back, ds)
+    assert int(avalanches.sizes["avalanche"]) == 80 and list(runs["run_key"].values) == ["k0002"]
+
+
 def test_content_digest_ignores_timings_only(store):
     a = store_run(store, "a", make(3, kernel_seconds=0.1))
     b = store_run(store, "b", make(3, kernel_seconds=7.0))
