@@ -180,6 +180,36 @@ def local_cluster(workers: int) -> Any:
         )
 
 
+class _UnsetFutureOnInterrupt(logging.Filter):
+    """Drops one traceback of distributed's ``sync`` (distributed 2026.11, ``utils.py``).
+
+    A Ctrl-C that lands before ``sync``'s coroutine has created its future schedules
+    ``cancel()``, which reads the still unset variable: tornado logs a ``NameError``
+    traceback ("cannot access free variable 'future'"). There was nothing to cancel
+    yet and the interrupt goes on as usual; only that record is dropped.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not isinstance(exc, NameError) or exc.__traceback__ is None:
+            return True
+        tb = exc.__traceback__
+        while tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code
+        upstream = code.co_filename.endswith(os.path.join("distributed", "utils.py"))
+        return not (upstream and code.co_name == "cancel" and "'future'" in str(exc))
+
+
+_TORNADO_CALLBACKS = logging.getLogger("tornado.application")
+
+
+def quiet_interrupted_sync() -> None:
+    """Install :class:`_UnsetFutureOnInterrupt` on tornado's callback logger (once)."""
+    if not any(isinstance(f, _UnsetFutureOnInterrupt) for f in _TORNADO_CALLBACKS.filters):
+        _TORNADO_CALLBACKS.addFilter(_UnsetFutureOnInterrupt())
+
+
 @contextlib.contextmanager
 def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> Iterator[Client]:
     """A :class:`distributed.Client` for the sweep's cluster; the cluster closes on exit.
@@ -196,6 +226,7 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
     from distributed import Client
 
     say = echo or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    quiet_interrupted_sync()  # Ctrl-C shows the sweep's lines, not an upstream traceback
     settings = cfg.cluster
     cluster: Any = None
     keeper: JobKeeper | None = None

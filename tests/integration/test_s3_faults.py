@@ -24,10 +24,9 @@ from process_helpers import (
     tree_pids,
     wait_until,
 )
-from s3_helpers import assert_same_as_reference, new_bucket, run_objects, s3_sweep
+from s3_helpers import assert_same_as_reference, cli_fresh, new_bucket, run_objects, s3_sweep
 from sweep_helpers import (
     BIN,
-    cli_process,
     free_port,
     running,
     scheduler_cmd,
@@ -43,10 +42,8 @@ from cascadesweep.sweep.plan import plan_runs
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
 
-# Every command in its own process, as users run them: s3fs caches file systems (with their
-# credentials and connections) per process, which in-process calls would share.
-cli = cli_process
-
+# The client that is interrupted runs as its own process; the commands around it run in this
+# process without s3fs's cached file systems (cli_fresh), as a fresh process would start.
 HANG_PRELOAD = Path(__file__).resolve().parents[1] / "fixtures" / "hang_before_marker.py"
 
 
@@ -97,7 +94,7 @@ def test_worker_killed_between_data_and_marker(tmp_path, s3, s3_reference):
         assert torn not in store.complete_keys() and store.torn_keys() == {torn}
         with pytest.raises(StoreError, match="not complete"):
             store.open_run(torn)
-        status = cli("status", str(path))
+        status = cli_fresh("status", str(path))
         assert "torn groups (ignored, recomputed on submit): 1" in status.stdout
         assert f"runs: 0/{len(keys)} complete" in status.stdout
         client.send_signal(signal.SIGINT)
@@ -106,7 +103,7 @@ def test_worker_killed_between_data_and_marker(tmp_path, s3, s3_reference):
         # a healthy worker: the next submit recomputes the torn run with the others
         with running(worker_cmd(port, "healthy"), logs / "healthy.log", env=s3.env):
             wait_workers(port, 1)
-            again = cli("submit", str(path), "--scheduler", address, "--no-progress")
+            again = cli_fresh("submit", str(path), "--scheduler", address, "--no-progress")
     assert again.returncode == 0, again.stderr
     n = len(keys)
     assert n == 4 and f"{n}/{n} runs stored ({n} computed now)" in again.stdout

@@ -14,7 +14,7 @@ import uuid
 from pathlib import Path
 
 import pytest
-from s3_helpers import assert_same_as_reference, new_bucket, s3_sweep
+from s3_helpers import assert_same_as_reference, cli_fresh, new_bucket, s3_sweep
 from sweep_helpers import assert_same_run, cli_process, write_sweep
 from sweep_helpers import cli as cli_in_process
 
@@ -25,8 +25,9 @@ from cascadesweep.sweep.plan import plan_runs
 
 pytestmark = [pytest.mark.integration, pytest.mark.s3, pytest.mark.timeout(600)]
 
-# Every command in its own process, as users run them: s3fs caches file systems (with their
-# credentials and connections) per process, which in-process calls would share.
+# The first submit in its own process, as users run it (the credentials come from the process's
+# environment); the commands that follow run in this process without s3fs's cached file
+# systems (cli_fresh), which a process would not have either.
 cli = cli_process
 
 
@@ -46,7 +47,7 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
         *keys,
         "zarr.json",
     ]
-    status = cli("status", str(path), "--verify")
+    status = cli_fresh("status", str(path), "--verify")
     assert status.returncode == 0, status.stderr
     assert f"runs: {n}/{n} complete" in status.stdout and "checksums: 0 corrupted" in status.stdout
 
@@ -56,11 +57,11 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
     data = bytearray(fs.cat_file(chunk))
     data[len(data) // 2] ^= 0x55
     fs.pipe_file(chunk, bytes(data))
-    status = cli("status", str(path), "--verify")
+    status = cli_fresh("status", str(path), "--verify")
     assert status.returncode == 1 and f"checksums: 1 corrupted: {victim}" in status.stdout
     with pytest.raises(StoreError, match="checksums"):
         RunStore(cfg.store, cfg.store_options).open_run(victim)
-    again = cli("submit", str(path), "--no-progress", "--verify")
+    again = cli_fresh("submit", str(path), "--no-progress", "--verify")
     assert again.returncode == 0, again.stderr
     assert "(1 computed now)" in again.stdout
     assert_same_as_reference(s3.fs(), root, s3_reference, keys)
@@ -69,12 +70,12 @@ def test_sweep_on_s3_status_verify_and_recompute(tmp_path, s3, s3_reference):
 
     # export from S3, import into a local store: the same runs, byte for byte
     archive = tmp_path / "tiny.zip"
-    exported = cli("export", str(path), "--out", str(archive))
+    exported = cli_fresh("export", str(path), "--out", str(archive))
     assert exported.returncode == 0, exported.stderr
     assert f"exported {n} runs" in exported.stdout
     (tmp_path / "local").mkdir()
     local = write_sweep(tmp_path / "local", name="tiny")
-    imported = cli("import", str(archive), str(local))
+    imported = cli_fresh("import", str(archive), str(local))
     assert imported.returncode == 0, imported.stderr
     assert f"imported {n} runs" in imported.stdout
     local_store = Path(load_sweep(local).store)
