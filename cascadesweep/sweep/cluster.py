@@ -240,7 +240,8 @@ def open_client(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> 
         check_local_workers(settings, force=cfg.forced)
         cluster = local_cluster(settings.workers)
         client = Client(cluster)
-        where = f"local cluster, {settings.workers} workers x 1 thread"
+        n = settings.workers
+        where = f"local cluster, {n} worker{'s' * (n != 1)} x 1 thread"
     else:
         cluster = jobqueue_cluster(settings)
         cluster.scale(jobs=settings.workers)

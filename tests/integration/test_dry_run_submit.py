@@ -61,7 +61,7 @@ def test_dry_run_lists_what_submit_computes_and_overrides_reach_the_config(tmp_p
     assert (local / "tiny.yaml").read_text() == path.read_text()  # the file as written
 
     # the full grid: only the L = 12 runs are left, now with a time at the measured rate
-    rest, out = _dry_run(path)
+    rest, out = _dry_run(path, "cluster.workers=2")  # the wall time is shared by 2 workers
     assert len(rest) == 6 and not set(rest) & set(first)
     assert "(6 of 12 planned already stored)" in out
     assert re.search(r"estimated \d+ s of kernel time, about \d+ s on 2 workers", out), out

@@ -69,7 +69,7 @@ def _assert_store_equals(store_dir: Path, ref_dir: Path, cfg) -> None:
 def test_local_cluster_sweep_end_to_end(tmp_path):
     from mlflow import MlflowClient
 
-    cfg = load_sweep(write_sweep(tmp_path))
+    cfg = load_sweep(write_sweep(tmp_path, cluster=None))  # the default: 2 local workers
     notes: list[str] = []
     with open_client(cfg, echo=notes.append) as client:
         assert len(client.scheduler_info()["workers"]) == 2

@@ -25,7 +25,7 @@ def _text(**changes):
 
 
 def test_valid_file_resolves_paths_relative_to_the_file(tmp_path):
-    path = write_sweep(tmp_path)
+    path = write_sweep(tmp_path, cluster=None)  # the default cluster
     cfg = load_sweep(path)
     assert cfg.name == "tiny"
     assert cfg.store == str((tmp_path / "data" / "tiny.zarr").resolve())

@@ -22,10 +22,12 @@ from cascadesweep.sweep.cluster import quiet_interrupted_sync
 
 
 def _interrupt_before_the_coroutine_runs() -> None:
+    # Python's own Ctrl-C handler, whatever an earlier test of this process left installed
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     runner = LoopRunner(asynchronous=False)
     runner.start()
     try:
-        runner.loop.add_callback(time.sleep, 0.5)  # the loop is busy: sync's coroutine waits
+        runner.loop.add_callback(time.sleep, 1.5)  # the loop is busy: sync's coroutine waits
         # a real SIGINT (Ctrl-C): it wakes the main thread's wait, as in a terminal
         threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT)).start()
 
@@ -34,9 +36,10 @@ def _interrupt_before_the_coroutine_runs() -> None:
 
         with pytest.raises(KeyboardInterrupt):
             sync(runner.loop, never_started)
-        time.sleep(0.8)  # the loop runs the coroutine's first step, then cancel()
+        time.sleep(1.8)  # the loop runs the coroutine's first step, then cancel()
     finally:
         runner.stop()
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_an_interrupt_before_the_future_exists_logs_no_traceback(caplog):
