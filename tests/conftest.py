@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -87,7 +88,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
-    """Each test module leaves Dask's global ``scheduler`` setting as it found it.
+    """Each test module leaves Dask's global ``scheduler`` setting as it found it, and no
+    distributed ``Client`` open.
 
     Checked where the module's fixtures have been torn down (the teardown of its last test),
     so a module's client may be the default for all of its tests. A module that leaves the
@@ -106,6 +108,15 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
             dask.config.config.pop("scheduler", None)
         else:
             dask.config.set(scheduler=before)
+    # Dask computes on any Client still open in the process, whatever the setting says
+    # (dask.base.get_scheduler asks distributed.get_client): none may outlive its module.
+    clients = sys.modules.get("distributed.client")
+    for client in [] if clients is None else list(clients._global_clients.values()):
+        if client.status in ("closed", "closing"):
+            continue
+        item.user_properties.append(("dask_leak", f"{module}: a distributed Client left open"))
+        with contextlib.suppress(Exception):
+            client.close(timeout=5)
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -123,7 +134,7 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     """Name the test modules whose Dask setting had to be restored."""
     for line in DASK_LEAKS:
-        terminalreporter.write_line(f"dask config restored after {line}")
+        terminalreporter.write_line(f"dask state restored after {line}")
 
 
 @pytest.fixture(scope="session")
