@@ -174,7 +174,9 @@ def test_tls_scheduler_with_the_sweep_files_certificates(tmp_path: Path) -> None
         with running(work_cmd, tmp_path / "w1.log"):
             # without certificates a client is turned away
             with pytest.raises(Exception):  # noqa: B017 - distributed raises several kinds
-                Client(address, timeout="5s")
+                # not the process's default: a refused client may stay registered and set
+                # (distributed's clean-up of a failed start depends on where it failed)
+                Client(address, timeout="5s", set_as_default=False)
             path = write_sweep(
                 tmp_path,
                 name="tls",
@@ -198,6 +200,6 @@ def test_tls_scheduler_with_the_sweep_files_certificates(tmp_path: Path) -> None
     assert f"scheduler {address}" in proc.stderr
     stored = list((Path(cfg.store) / "complete").glob("*/zarr.json"))
     assert len(stored) == planned
-    # a client that failed to start leaves no distributed scheduler in this process's dask
-    # config (later in-process computations would ask for a client that is not there)
+    # the sweep's client (cascadesweep.sweep.cluster.open_client) leaves no distributed
+    # scheduler in this process's dask config (later in-process computations would ask for it)
     assert dask.config.get("scheduler", None) is None
