@@ -75,7 +75,7 @@ from cascadesweep.storage.local import LocalBackend
 from cascadesweep.storage.remote import FsspecBackend
 from cascadesweep.storage.run_meta import is_store_key
 
-__all__ = ["RunStore", "stable_catalogue"]
+__all__ = ["RunStore", "read_group", "stable_catalogue"]
 
 
 def stable_catalogue(ds: xr.Dataset) -> tuple[xr.Dataset, dict[str, Any]]:
@@ -84,6 +84,15 @@ def stable_catalogue(ds: xr.Dataset) -> tuple[xr.Dataset, dict[str, Any]]:
     provenance = {k: v for k, v in ds.attrs.items() if k in VOLATILE_ATTRS}
     out.attrs = {k: v for k, v in ds.attrs.items() if k not in VOLATILE_ATTRS}
     return out, provenance
+
+
+def read_group(target: Any) -> xr.Dataset:
+    """A run group (any Zarr store or path ``xarray.open_zarr`` takes) loaded into memory, in
+    the current schema. Read here with Zarr alone, no Dask: a distributed client that is the
+    process's default is never sent the read (its workers may not see this store, and a
+    run is small)."""
+    with xr.open_zarr(target, consolidated=False, zarr_format=3, chunks=None) as ds:
+        return upgrade_catalogue(ds.load())
 
 
 class RunStore:
@@ -346,13 +355,9 @@ class RunStore:
     def open_group(self, key: str) -> xr.Dataset:
         """Load a run group as stored (no checks, no provenance) in the current schema.
 
-        Check the run first (:meth:`verify_run`); :meth:`open_run` does both. Read here,
-        with Zarr (no Dask): a distributed client that is the process's default is not
-        sent the read (its workers may not see this store, and a run is small).
+        Check the run first (:meth:`verify_run`); :meth:`open_run` does both.
         """
-        target = self.backend.zarr_target(key)
-        with xr.open_zarr(target, consolidated=False, zarr_format=3, chunks=None) as ds:
-            return upgrade_catalogue(ds.load())
+        return read_group(self.backend.zarr_target(key))
 
     def load_catalogue(self, keys: Iterable[str] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
         """The concatenated avalanche table and the stacked per-run variables.

@@ -15,10 +15,9 @@ from typing import Any
 
 import xarray as xr
 
-from cascadesweep.catalogue import upgrade_catalogue
 from cascadesweep.errors import StoreError
 from cascadesweep.storage.files import content_digest
-from cascadesweep.storage.store import RunStore
+from cascadesweep.storage.store import RunStore, read_group
 from cascadesweep.summary import run_summary, same_summary
 
 __all__ = ["catalogue_problems", "store_run", "verify_run_summary"]
@@ -73,8 +72,7 @@ def catalogue_problems(
 
     mem = MemoryStore({rel: cpu.Buffer.from_bytes(data) for rel, data in files.items()})
     try:
-        with xr.open_zarr(mem, consolidated=False, zarr_format=3, chunks=None) as opened:
-            ds = upgrade_catalogue(opened.load())
+        ds = read_group(mem)
         fresh = dict(run_summary(key, ds))
     except Exception as exc:  # hostile bytes past the header checks: say what broke
         text = " ".join(str(exc).split())[:300]
