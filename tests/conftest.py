@@ -132,7 +132,7 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
-    """Name the test modules whose Dask setting had to be restored."""
+    """Name the test modules whose Dask setting had to be restored or Client closed."""
     for line in DASK_LEAKS:
         terminalreporter.write_line(f"dask state restored after {line}")
 
