@@ -13,6 +13,7 @@ _FIXTURES = str(Path(__file__).resolve().parent / "fixtures")
 if _FIXTURES not in sys.path:  # helper modules of tests/fixtures/ import by their plain names
     sys.path.insert(0, _FIXTURES)
 
+from dask_idle import quiet_dask_timers  # noqa: E402
 from numba_warmup import configure_numba_cache, warm_numba  # noqa: E402
 from scheduling import file_rank, longest_first  # noqa: E402
 from tiers import TIERS, resolve_tier  # noqa: E402
@@ -44,6 +45,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if config.getoption("all_tiers"):
         config.option.markexpr = ""  # addopts' `-m default` no longer selects
     configure_numba_cache(config)
+    quiet_dask_timers()
 
 
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist's controller starts its workers

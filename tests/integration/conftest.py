@@ -22,9 +22,13 @@ from sweep_helpers import (
 )
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def dask_scheduler(tmp_path_factory):
-    """A separately started `dask scheduler` and two `dask worker` processes on 127.0.0.1."""
+    """A separately started `dask scheduler` and two `dask worker` processes on 127.0.0.1.
+
+    Module-scoped: one file uses it (test_integration_sweep.py), and three idle Dask processes
+    kept to the end of the session cost more CPU than the tests they serve (docs/testing.md).
+    """
     logs = tmp_path_factory.mktemp("dask-logs")
     port = free_port()
     with running(scheduler_cmd(port), logs / "scheduler.log") as sched:
