@@ -22,7 +22,7 @@ from pathlib import Path
 from _common import cpu_model, parser
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fixtures"))
-from dask_idle import QUIET_DASK  # noqa: E402
+from dask_idle import QUIET_DASK
 
 PROBE = """
 import json, os, sys, time

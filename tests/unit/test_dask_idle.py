@@ -1,4 +1,4 @@
-"""The tests' Dask settings (tests/fixtures/dask_idle.py) reach Dask, and never override a user's."""
+"""The tests' Dask settings (tests/fixtures/dask_idle.py) reach Dask and never override a user's."""
 
 from __future__ import annotations
 
