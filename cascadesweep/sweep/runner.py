@@ -22,6 +22,7 @@ really holds once the cluster is closed.
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import signal
 import sys
@@ -595,6 +596,11 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
     SIGTERM (``kill PID``, a batch system's time limit) is handled as Ctrl-C
     is. Yields a list that receives the first signal's number. Outside the
     main thread this does nothing.
+
+    A signal that lands while a finalizer (``__del__``) runs, say a Dask
+    future's, is delivered again once it has returned: Python prints and drops
+    an exception raised there ("Exception ignored in ..."), and the sweep would
+    go on to its end as if no Ctrl-C had come.
     """
     received: list[int] = []
     if threading.current_thread() is not threading.main_thread():
@@ -605,6 +611,11 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
 
     def handler(signum: int, frame: Any) -> None:
         nonlocal stopping
+        if not stopping and _in_finalizer(frame):
+            timer = threading.Timer(0.01, _thread.interrupt_main, args=(signum,))
+            timer.daemon = True
+            timer.start()
+            return
         if stopping:
             say(
                 "already stopping: cancelling the tasks and closing the cluster (a few "
@@ -621,6 +632,15 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+
+
+def _in_finalizer(frame: Any) -> bool:
+    """Whether ``frame`` runs inside a ``__del__`` (an exception raised there is dropped)."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def track_sweep(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> SweepTracker:

@@ -1,4 +1,5 @@
-"""The submission's signal guard: SIGTERM is handled as Ctrl-C, a second signal only says so.
+"""The submission's signal guard: SIGTERM is handled as Ctrl-C, a second signal only says so,
+and a signal that lands inside a finalizer is not lost.
 
 Real signals sent to this process (``os.kill``); the guard restores the
 previous handlers on the way out.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import pytest
 
@@ -40,3 +42,30 @@ def test_a_second_signal_while_stopping_is_a_note() -> None:
                 pass
     assert received == [signal.SIGTERM]
     assert len(notes) == 1 and "already stopping" in notes[0]
+
+
+class _SignalledInFinalizer:
+    """Sends ``sig`` to this process from its ``__del__`` and stays there 50 ms, so the
+    handler runs inside the finalizer (as when Ctrl-C lands in a Dask future's ``__del__``)."""
+
+    def __init__(self, sig: signal.Signals) -> None:
+        self.sig = sig
+
+    def __del__(self) -> None:
+        os.kill(os.getpid(), self.sig)
+        for _ in range(50):
+            time.sleep(0.001)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_inside_a_finalizer_still_interrupts(sig: signal.Signals) -> None:
+    notes: list[str] = []
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), interrupt_guard(notes.append) as received:
+        _SignalledInFinalizer(sig)  # no reference kept: __del__ runs at once
+        while time.monotonic() - t0 < 10:  # the sweep's loop, waiting on its next run
+            time.sleep(0.01)
+    # raised in the finalizer, the interrupt was dropped and the loop ran its 10 s
+    assert time.monotonic() - t0 < 5
+    assert received == [sig]
+    assert notes == []
