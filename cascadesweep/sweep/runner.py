@@ -22,7 +22,6 @@ really holds once the cluster is closed.
 
 from __future__ import annotations
 
-import _thread
 import contextlib
 import signal
 import sys
@@ -38,6 +37,7 @@ from cascadesweep.model import SimulationParams
 from cascadesweep.storage.store import RunStore
 from cascadesweep.summary import run_summary
 from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.interrupts import deferred_from_finalizer
 from cascadesweep.sweep.plan import RunSpec, plan_group, plan_runs, summarize_cells
 from cascadesweep.sweep.stored import verify_run_summary
 from cascadesweep.sweep.tracking import SweepTracker
@@ -598,9 +598,9 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
     main thread this does nothing.
 
     A signal that lands while a finalizer (``__del__``) runs, say a Dask
-    future's, is delivered again once it has returned: Python prints and drops
-    an exception raised there ("Exception ignored in ..."), and the sweep would
-    go on to its end as if no Ctrl-C had come.
+    future's, is delivered again once it has returned
+    (:func:`cascadesweep.sweep.interrupts.deferred_from_finalizer`): raised
+    there, the interrupt would be dropped and the sweep go on to its end.
     """
     received: list[int] = []
     if threading.current_thread() is not threading.main_thread():
@@ -611,10 +611,7 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
 
     def handler(signum: int, frame: Any) -> None:
         nonlocal stopping
-        if not stopping and _in_finalizer(frame):
-            timer = threading.Timer(0.01, _thread.interrupt_main, args=(signum,))
-            timer.daemon = True
-            timer.start()
+        if not stopping and deferred_from_finalizer(signum, frame):
             return
         if stopping:
             say(
@@ -632,15 +629,6 @@ def interrupt_guard(echo: Callable[[str], None] | None = None) -> Iterator[list[
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
-
-
-def _in_finalizer(frame: Any) -> bool:
-    """Whether ``frame`` runs inside a ``__del__`` (an exception raised there is dropped)."""
-    while frame is not None:
-        if frame.f_code.co_name == "__del__":
-            return True
-        frame = frame.f_back
-    return False
 
 
 def track_sweep(cfg: SweepConfig, echo: Callable[[str], None] | None = None) -> SweepTracker:

@@ -26,6 +26,7 @@ from urllib.parse import urlencode
 
 from cascadesweep.credentials import redact
 from cascadesweep.sweep.config import SweepConfig
+from cascadesweep.sweep.interrupts import deferred_from_finalizer
 
 __all__ = [
     "SERVER_ENV",
@@ -152,6 +153,8 @@ def serve_ui(
     received: list[int] = []
 
     def on_signal(signum: int, frame: Any) -> None:
+        if deferred_from_finalizer(signum, frame):  # raised there, it would be dropped
+            return
         received.append(signum)
         raise KeyboardInterrupt
 

@@ -1,5 +1,5 @@
 """The submission's signal guard: SIGTERM is handled as Ctrl-C, a second signal only says so,
-and a signal that lands inside a finalizer is not lost.
+and a signal that lands inside a finalizer is not lost (there, or in `ui`'s server wait).
 
 Real signals sent to this process (``os.kill``); the guard restores the
 previous handlers on the way out.
@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import threading
 import time
 
 import pytest
 
 from cascadesweep.sweep.runner import interrupt_guard
+from cascadesweep.sweep.ui import serve_ui
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -63,9 +67,24 @@ def test_a_signal_inside_a_finalizer_still_interrupts(sig: signal.Signals) -> No
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt), interrupt_guard(notes.append) as received:
         _SignalledInFinalizer(sig)  # no reference kept: __del__ runs at once
-        while time.monotonic() - t0 < 10:  # the sweep's loop, waiting on its next run
-            time.sleep(0.01)
-    # raised in the finalizer, the interrupt was dropped and the loop ran its 10 s
+        threading.Event().wait(10)  # the sweep's loop, blocked until its next run ends
+    # raised in the finalizer, the interrupt was dropped and the wait ran its 10 s
     assert time.monotonic() - t0 < 5
     assert received == [sig]
     assert notes == []
+
+
+def test_ui_stops_its_server_on_a_signal_inside_a_finalizer() -> None:
+    servers: list[subprocess.Popen] = []
+
+    def on_ready(server: subprocess.Popen) -> None:
+        servers.append(server)
+        _SignalledInFinalizer(signal.SIGTERM)
+        time.sleep(10)  # waiting for the server to answer
+
+    t0 = time.monotonic()
+    code = serve_ui([sys.executable, "-c", "import time; time.sleep(60)"], on_ready)
+    # dropped in the finalizer, the signal would leave serve_ui waiting out the 60 s server
+    assert time.monotonic() - t0 < 5
+    assert code == 128 + signal.SIGTERM
+    assert servers[0].poll() is not None
